@@ -1,0 +1,1 @@
+"""ejax: Energy Policy in JAX/Flax with batched MuJoCo MJX evaluation."""

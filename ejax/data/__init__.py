@@ -1,0 +1,1 @@
+"""Demonstration data: readers, writers, window sampling, normalisation."""

@@ -1,0 +1,1 @@
+"""MJX tasks. Each task: reset(key) -> State, step(State, action) -> State."""

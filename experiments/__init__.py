@@ -1,0 +1,1 @@
+"""Experiment configs: one file per experiment with get_config(variant)."""

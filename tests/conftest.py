@@ -23,3 +23,33 @@ def _need(path: pathlib.Path, what: str) -> pathlib.Path:
 @pytest.fixture(scope="session")
 def pusht_zarr() -> pathlib.Path:
   return _need(pathlib.Path(os.environ.get("EJAX_PUSHT_ZARR", DEFAULT_PUSHT)), "PushT zarr")
+
+
+@pytest.fixture
+def write_replay_zarr(tmp_path):
+  """Factory: write a small Diffusion Policy-style zarr v2 replay buffer (blosc, like the real one).
+
+  write(data: dict key -> (N, ...) array, episode_ends, name="replay.zarr", chunk=4,
+        empty_chunks=True) -> path; empty_chunks=False is zarr 3's default (all-fill chunks not stored).
+  """
+  import numcodecs
+  import numpy as np
+  import zarr
+
+  def write(data, episode_ends, name="replay.zarr", chunk=4, empty_chunks=True):
+    path = tmp_path / name
+    root = zarr.open_group(str(path), mode="w", zarr_format=2)
+    group = root.create_group("data")
+    blosc = numcodecs.Blosc(cname="zstd", clevel=5, shuffle=2)
+    for key, value in data.items():
+      value = np.asarray(value)
+      # write_empty_chunks: store all-fill chunks too, as the zarr 2 library that wrote DP's data did.
+      arr = group.create_array(key, shape=value.shape, dtype=value.dtype, chunks=(chunk,) + value.shape[1:],
+                               compressor=blosc, config={"write_empty_chunks": empty_chunks})
+      arr[:] = value
+    ends = np.asarray(episode_ends, np.int64)
+    meta = root.create_group("meta")
+    meta.create_array("episode_ends", shape=ends.shape, dtype=ends.dtype, chunks=ends.shape or (1,))[:] = ends
+    return path
+
+  return write

@@ -16,6 +16,7 @@ cfg fields (an ml_collections.ConfigDict or any object with these attributes):
 optional fields:
   val_set           "complement" (default, Diffusion Policy: every episode not trained on) | "held_out"
   stats_on          "train" (default) | "all" (Diffusion Policy fits its normaliser on every episode)
+  allow_missing_chunks  zarr only: accept absent chunk files (see zarr_replay.read); default False
 
 Each split's WindowData holds only that split's steps, re-indexed, so training data contains no
 validation step at all.
@@ -46,7 +47,8 @@ def read(cfg) -> tuple[episodes_lib.Dataset, dict[str, np.ndarray], np.ndarray]:
     action_key = cfg.action_key or "action"
     if action_key in keys:
       raise ValueError(f"action key '{action_key}' is also an observation key")
-    ds = zarr_replay.read(cfg.path, keys + [action_key])
+    ds = zarr_replay.read(cfg.path, keys + [action_key],
+                          allow_missing_chunks=bool(_get(cfg, "allow_missing_chunks", False)))
     obs = {k: ds.data[k] for k in keys}
     act = ds.data[action_key]
   elif fmt == "robomimic_hdf5":

@@ -5,7 +5,8 @@ arrays can be converted to uint8 as they are read, one chunk range at a time, so
 exists in full. ``episodes`` restricts the read to some episodes (a test reads images of a few).
 
 Zarr returns the fill value for chunk files that are missing, so a truncated copy of a store would read
-as zeros without complaint; the reader counts stored chunks and refuses a store with holes.
+as zeros without complaint; the reader counts stored chunks and refuses a store with holes unless told
+the holes are intended (``allow_missing_chunks``).
 """
 
 from __future__ import annotations
@@ -41,15 +42,17 @@ def list_keys(path: str | os.PathLike) -> list[str]:
   return sorted(_open(str(path))["data"].array_keys())
 
 
-def _array(root: zarr.Group, path: str, key: str) -> zarr.Array:
+def _array(root: zarr.Group, path: str, key: str, allow_missing_chunks: bool) -> zarr.Array:
   data = root["data"]
   if key not in data or not isinstance(data[key], zarr.Array):
     raise errors.DataError(path, f"requested key not found; data/ holds {sorted(data.array_keys())}",
                            key=f"data/{key}")
   arr = data[key]
-  if arr.nchunks_initialized != arr.nchunks:
+  if not allow_missing_chunks and arr.nchunks_initialized != arr.nchunks:
     raise errors.DataError(path, f"expected {arr.nchunks} stored chunks, found {arr.nchunks_initialized}: "
-                           "the store is truncated (zarr would silently fill the holes)", key=f"data/{key}")
+                           "the store looks truncated (zarr would fill the holes with "
+                           f"{arr.fill_value!r}); if it was written with write_empty_chunks=False, pass "
+                           "allow_missing_chunks=True", key=f"data/{key}")
   return arr
 
 
@@ -114,11 +117,15 @@ def _to_uint8(block: np.ndarray, path: str, key: str, first_step: int,
 
 
 def read(path: str | os.PathLike, keys: Sequence[str], *, uint8_keys: Iterable[str] = (),
-         episodes: Sequence[int] | slice | None = None) -> episodes_lib.Dataset:
+         episodes: Sequence[int] | slice | None = None, allow_missing_chunks: bool = False
+         ) -> episodes_lib.Dataset:
   """Read ``data/<key>`` for each key and validate everything.
 
   uint8_keys: keys (e.g. "img") stored as float 0..255 to return as uint8.
   episodes: indices or a slice of episodes to read (default all); the result is renumbered from 0.
+  allow_missing_chunks: accept chunk files that are absent (read as the fill value). Diffusion Policy's
+    stores hold every chunk; zarr 3 by default skips chunks that are all fill value, so a store written
+    that way needs this.
   """
   path = str(path)
   keys = list(keys)
@@ -129,7 +136,7 @@ def read(path: str | os.PathLike, keys: Sequence[str], *, uint8_keys: Iterable[s
     raise ValueError(f"uint8_keys {sorted(uint8_keys - set(keys))} are not among the requested keys")
   root = _open(path)
   ends = _read_ends(root, path)
-  arrays = {k: _array(root, path, k) for k in keys}
+  arrays = {k: _array(root, path, k, allow_missing_chunks) for k in keys}
   for k, arr in arrays.items():
     if arr.shape[0] != int(ends[-1]):
       raise errors.DataError(path, f"expected {int(ends[-1])} steps (the last episode end), array has shape "

@@ -1,0 +1,49 @@
+"""zarr -> Robomimic HDF5 conversion: the arrays survive the round trip exactly; bad input exits non-zero."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ejax.data import convert, robomimic_hdf5, zarr_replay
+
+
+def test_roundtrip_synthetic(write_replay_zarr, tmp_path):
+  rng = np.random.RandomState(0)
+  data = {"state": rng.normal(size=(9, 5)).astype(np.float32),
+          "keypoint": rng.normal(size=(9, 9, 2)).astype(np.float32),
+          "action": rng.normal(size=(9, 2)).astype(np.float32)}
+  src = write_replay_zarr(data, [2, 6, 9])
+  summary = convert.convert(src, tmp_path / "out.hdf5", ["keypoint", "state"], "action")
+  assert summary["episodes"] == 3 and summary["steps"] == 9
+  ds = robomimic_hdf5.read(tmp_path / "out.hdf5", ["keypoint", "state"], optional=["dones"])
+  assert ds.episode_names == ("demo_0", "demo_1", "demo_2")
+  np.testing.assert_array_equal(ds.episode_ends, [2, 6, 9])
+  np.testing.assert_array_equal(ds.data["dones"], [0, 1, 0, 0, 0, 1, 0, 0, 1])
+  for key in ("keypoint", "state"):
+    assert ds.data[f"obs/{key}"].dtype == np.float32
+    np.testing.assert_array_equal(ds.data[f"obs/{key}"], data[key])
+  np.testing.assert_array_equal(ds.data["actions"], data["action"])
+  assert ds.meta["env_args"]["converted_from"].endswith("replay.zarr")
+
+
+def test_roundtrip_pusht_lowdim(pusht_zarr, tmp_path):
+  dst = tmp_path / "pusht.hdf5"
+  assert convert.main([str(pusht_zarr), str(dst), "--obs-keys", "keypoint", "state", "--no-progress"]) == 0
+  src = zarr_replay.read(pusht_zarr, ["keypoint", "state", "action"])
+  ds = robomimic_hdf5.read(dst, ["keypoint", "state"])
+  assert ds.num_episodes == 206 and ds.episode_names[10] == "demo_10"
+  np.testing.assert_array_equal(ds.episode_ends, src.episode_ends)
+  np.testing.assert_array_equal(ds.data["obs/keypoint"], src.data["keypoint"])
+  np.testing.assert_array_equal(ds.data["obs/state"], src.data["state"])
+  np.testing.assert_array_equal(ds.data["actions"], src.data["action"])
+
+
+def test_cli_bad_input_exits_nonzero(write_replay_zarr, tmp_path, capsys):
+  assert convert.main([str(tmp_path / "missing.zarr"), str(tmp_path / "o.hdf5")]) == 2
+  assert "missing.zarr" in capsys.readouterr().err
+  zeros = lambda *shape: np.zeros(shape, np.float32)
+  src = write_replay_zarr({"state": zeros(4, 5), "action": zeros(4, 2)}, [4])
+  assert convert.main([str(src), str(tmp_path / "o.hdf5"), "--obs-keys", "keypoint", "--no-progress"]) == 2
+  err = capsys.readouterr().err
+  assert "data/keypoint" in err and "['action', 'state']" in err
+  assert not (tmp_path / "o.hdf5").exists()

@@ -101,6 +101,7 @@ def test_robomimic_build(tmp_path):
   assert train.obs_TxO.shape == (lengths[tr].sum(), 13)
   masked = lowdim.build(_robo_cfg(path, filter_key="mask/train"))[3]
   assert masked["num_episodes"] == 4
+  assert lowdim.build(_robo_cfg(path, filter_key=""))[3]["num_episodes"] == 5  # "" = no filter
   _, no_val, _, none = lowdim.build(_robo_cfg(path, val_ratio=0.0))
   assert none["num_train_episodes"] == 5 and none["num_val_windows"] == no_val.num_windows == 0
 

@@ -12,7 +12,7 @@ cfg fields (an ml_collections.ConfigDict or any object with these attributes):
   action_key        "action" (zarr) / "actions" (robomimic)
   obs_horizon       To, e.g. 2          horizon   H, e.g. 16          n_action_steps  Ta, e.g. 8
   val_ratio         e.g. 0.02           max_train_episodes  e.g. 90; None or 0 = all
-  split_seed        e.g. 42             filter_key  robomimic mask such as "mask/train", or None
+  split_seed        e.g. 42             filter_key  robomimic mask such as "mask/train"; None or "" = all
 optional fields:
   val_set           "complement" (default, Diffusion Policy: every episode not trained on) | "held_out"
   stats_on          "train" (default) | "all" (Diffusion Policy fits its normaliser on every episode)
@@ -53,7 +53,8 @@ def read(cfg) -> tuple[episodes_lib.Dataset, dict[str, np.ndarray], np.ndarray]:
     act = ds.data[action_key]
   elif fmt == "robomimic_hdf5":
     action_key = cfg.action_key or "actions"
-    ds = robomimic_hdf5.read(cfg.path, keys, action_key=action_key, filter_key=_get(cfg, "filter_key"))
+    ds = robomimic_hdf5.read(cfg.path, keys, action_key=action_key,
+                             filter_key=_get(cfg, "filter_key") or None)
     obs = {k: ds.data[f"obs/{k}"] for k in keys}
     act = ds.data["actions"]
   else:

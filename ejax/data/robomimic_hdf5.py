@@ -50,7 +50,7 @@ def _open(path: str) -> h5py.File:
 
 def _demo_names(f: h5py.File, path: str, filter_key: str | None) -> list[str]:
   stored = sorted(f["data"].keys(), key=demo_sort_key)
-  if filter_key is None:
+  if not filter_key:  # None or "" (config default): every demo
     names = stored
   else:
     masks = sorted(f["mask"].keys()) if "mask" in f else []

@@ -1,0 +1,1 @@
+"""Energy Policy networks: observation encoders, the decoder-only transformer and action heads."""

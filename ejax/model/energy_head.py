@@ -1,0 +1,101 @@
+"""The energy MLP head: z_t plus noise -> one action sample, with adaLN-Zero noise injection.
+
+Each residual block: LayerNorm (no affine) -> modulate with (shift, scale) from the noise embedding
+-> Linear -> SiLU -> Linear -> ``x + gate * h``. The modulation layers start at zero, so at
+initialisation every block is the identity and the head is a deterministic function of z; the
+optimiser then learns how much noise each block lets in (DiT's adaLN-Zero).
+
+``conditioning="concat"`` is the paper's ablation: the noise is concatenated to z at the input and
+the blocks are plain residual MLPs.
+"""
+
+from __future__ import annotations
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+
+NOISE_DISTS = ("uniform_half", "uniform_one", "normal")
+CONDITIONINGS = ("adaln", "concat")
+
+
+def sample_noise(key: jax.Array, shape: tuple[int, ...], dist: str) -> jax.Array:
+  """uniform_half: U[-0.5, 0.5] (paper default); uniform_one: U[-1, 1]; normal: N(0, 1)."""
+  if dist == "uniform_half":
+    return jax.random.uniform(key, shape, minval=-0.5, maxval=0.5)
+  if dist == "uniform_one":
+    return jax.random.uniform(key, shape, minval=-1.0, maxval=1.0)
+  if dist == "normal":
+    return jax.random.normal(key, shape)
+  raise ValueError(f"unknown noise distribution {dist!r}; valid: {NOISE_DISTS}")
+
+
+def modulate(x, shift, scale):
+  return x * (1.0 + scale) + shift
+
+
+class AdaLNBlock(nn.Module):
+  width: int
+
+  @nn.compact
+  def __call__(self, x, cond):
+    mod = nn.Dense(3 * self.width, kernel_init=nn.initializers.zeros, name="modulation")(nn.silu(cond))
+    shift, scale, gate = jnp.split(mod, 3, axis=-1)
+    h = modulate(nn.LayerNorm(use_scale=False, use_bias=False, name="ln")(x), shift, scale)
+    h = nn.Dense(self.width, name="fc1")(h)
+    h = nn.Dense(self.width, name="fc2")(nn.silu(h))
+    return x + gate * h
+
+
+class PlainBlock(nn.Module):
+  width: int
+
+  @nn.compact
+  def __call__(self, x):
+    h = nn.LayerNorm(name="ln")(x)
+    h = nn.Dense(self.width, name="fc1")(h)
+    h = nn.Dense(self.width, name="fc2")(nn.silu(h))
+    return x + h
+
+
+class EnergyHead(nn.Module):
+  """z (..., D) and noise (..., N) -> action sample (..., A)."""
+  action_dim: int
+  depth: int = 3
+  width: int = 512
+  conditioning: str = "adaln"
+
+  @nn.compact
+  def __call__(self, z, noise):
+    if self.conditioning == "adaln":
+      cond = nn.Dense(self.width, name="noise_embed")(noise)
+      x = nn.Dense(self.width, name="input")(z)
+      for i in range(self.depth):
+        x = AdaLNBlock(self.width, name=f"block{i}")(x, cond)
+      mod = nn.Dense(2 * self.width, kernel_init=nn.initializers.zeros, name="final_modulation")(
+          nn.silu(cond))
+      shift, scale = jnp.split(mod, 2, axis=-1)
+      x = modulate(nn.LayerNorm(use_scale=False, use_bias=False, name="final_ln")(x), shift, scale)
+    elif self.conditioning == "concat":
+      x = nn.Dense(self.width, name="input")(jnp.concatenate([z, noise], axis=-1))
+      for i in range(self.depth):
+        x = PlainBlock(self.width, name=f"block{i}")(x)
+      x = nn.LayerNorm(use_scale=False, use_bias=False, name="final_ln")(x)
+    else:
+      raise ValueError(f"unknown conditioning {self.conditioning!r}; valid: {CONDITIONINGS}")
+    return nn.Dense(self.action_dim, name="output")(x)
+
+
+class RegressionHead(nn.Module):
+  """The MSE baseline: a deterministic MLP on z (no noise)."""
+  action_dim: int
+  depth: int = 3
+  width: int = 512
+
+  @nn.compact
+  def __call__(self, z):
+    x = nn.Dense(self.width, name="input")(z)
+    for i in range(self.depth):
+      x = PlainBlock(self.width, name=f"block{i}")(x)
+    x = nn.LayerNorm(use_scale=False, use_bias=False, name="final_ln")(x)
+    return nn.Dense(self.action_dim, name="output")(x)

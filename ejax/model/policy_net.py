@@ -1,0 +1,119 @@
+"""The Energy Policy network and its one-pass sampler.
+
+tokens = [encoder(obs_1..To) ; action_token_1..H] + position embeddings -> transformer -> z_1..z_H
+(the outputs at the action tokens) -> head. The transformer runs once per observation; the energy
+head turns each (z_t, noise) pair into one action sample, so S samples of a whole H-step chunk cost
+one transformer pass plus S cheap head passes, all in one graph.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import chex
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+import ml_collections
+
+from ejax.model import encoders, energy_head, transformer
+
+HEADS = ("energy", "mse")
+
+
+class PolicyNet(nn.Module):
+  action_dim: int
+  obs_horizon: int = 2
+  horizon: int = 16
+  width: int = 256
+  depth: int = 8
+  num_heads: int = 4
+  mlp_ratio: int = 4
+  dropout: float = 0.0
+  attention: str = "full"
+  encoder_hidden: tuple[int, ...] = ()
+  head: str = "energy"
+  head_depth: int = 3
+  head_width: int = 512
+  conditioning: str = "adaln"
+  noise_dim: int = 64
+  noise_per_step: bool = True  # the paper: one draw per (sample, step); False: one per chunk
+
+  def setup(self):
+    if self.head not in HEADS:
+      raise ValueError(f"unknown head {self.head!r}; valid: {HEADS}")
+    self.encoder = encoders.LowDimEncoder(self.width, tuple(self.encoder_hidden))
+    init = nn.initializers.normal(0.02)
+    self.action_tokens = self.param("action_tokens", init, (self.horizon, self.width))
+    self.pos_emb = self.param("pos_emb", init, (self.obs_horizon + self.horizon, self.width))
+    self.mask = transformer.attention_mask(self.attention, self.obs_horizon, self.horizon)
+    self.backbone = transformer.Transformer(self.depth, self.width, self.num_heads, self.mlp_ratio,
+                                            self.dropout)
+    if self.head == "energy":
+      self.action_head = energy_head.EnergyHead(self.action_dim, self.head_depth, self.head_width,
+                                                self.conditioning)
+    else:
+      self.action_head = energy_head.RegressionHead(self.action_dim, self.head_depth, self.head_width)
+
+  def encode(self, obs_BxTxO, deterministic: bool = True):
+    """Observation history -> z (B, H, D), one vector per action token."""
+    chex.assert_rank(obs_BxTxO, 3)
+    chex.assert_axis_dimension(obs_BxTxO, 1, self.obs_horizon)
+    batch = obs_BxTxO.shape[0]
+    obs_tok_BxTxD = self.encoder(obs_BxTxO)
+    act_tok_BxHxD = jnp.broadcast_to(self.action_tokens, (batch, self.horizon, self.width))
+    x_BxLxD = jnp.concatenate([obs_tok_BxTxD, act_tok_BxHxD], axis=1) + self.pos_emb
+    x_BxLxD = self.backbone(x_BxLxD, self.mask, deterministic)
+    return x_BxLxD[:, self.obs_horizon:]
+
+  def decode(self, z_BxHxD, noise_SxBxHxN):
+    """z and S noise draws -> (S, B, H, A). The MSE head ignores the noise (all S samples equal)."""
+    if self.head == "energy":
+      return self.action_head(z_BxHxD[None], noise_SxBxHxN)
+    act_BxHxA = self.action_head(z_BxHxD)
+    return jnp.broadcast_to(act_BxHxA, noise_SxBxHxN.shape[:-1] + (self.action_dim,))
+
+  def __call__(self, obs_BxTxO, noise_SxBxHxN, deterministic: bool = True):
+    return self.decode(self.encode(obs_BxTxO, deterministic), noise_SxBxHxN)
+
+
+def build(model_cfg: ml_collections.ConfigDict, action_dim: int, obs_horizon: int, horizon: int) -> PolicyNet:
+  return PolicyNet(
+      action_dim=action_dim, obs_horizon=obs_horizon, horizon=horizon,
+      width=model_cfg.width, depth=model_cfg.depth, num_heads=model_cfg.num_heads,
+      mlp_ratio=model_cfg.mlp_ratio, dropout=model_cfg.dropout, attention=model_cfg.attention,
+      encoder_hidden=tuple(model_cfg.encoder_hidden), head=model_cfg.head,
+      head_depth=model_cfg.head_depth, head_width=model_cfg.head_width,
+      conditioning=model_cfg.conditioning, noise_dim=model_cfg.noise_dim,
+      noise_per_step=model_cfg.noise_per_step)
+
+
+def draw_noise(net: PolicyNet, key: jax.Array, num_samples: int, batch: int, dist: str) -> jax.Array:
+  """(S, B, H, N): one independent draw per (sample, batch element, action step), or, with
+  ``noise_per_step=False``, one per (sample, batch element) shared by the chunk's steps (so a chunk
+  can be jointly multimodal, not only each step's marginal)."""
+  steps = net.horizon if net.noise_per_step else 1
+  noise = energy_head.sample_noise(key, (num_samples, batch, steps, net.noise_dim), dist)
+  return jnp.broadcast_to(noise, (num_samples, batch, net.horizon, net.noise_dim))
+
+
+def init_params(net: PolicyNet, key: jax.Array, obs_dim: int) -> dict:
+  obs_BxTxO = jnp.zeros((1, net.obs_horizon, obs_dim))
+  noise = jnp.zeros((1, 1, net.horizon, net.noise_dim))
+  return net.init(key, obs_BxTxO, noise)["params"]
+
+
+def make_sampler(net: PolicyNet, noise_dist: str) -> Callable[..., jax.Array]:
+  """``sample_actions(params, obs_BxTxO, key, num_samples) -> (num_samples, B, H, A)`` (normalised units).
+
+  One forward pass: the transformer runs once, the head once over all samples."""
+
+  def sample_actions(params, obs_BxTxO, key, num_samples: int = 1):
+    noise = draw_noise(net, key, num_samples, obs_BxTxO.shape[0], noise_dist)
+    return net.apply({"params": params}, obs_BxTxO, noise)
+
+  return sample_actions
+
+
+def count_params(params) -> int:
+  return sum(int(x.size) for x in jax.tree.leaves(params))

@@ -1,0 +1,39 @@
+"""Optimiser, learning-rate schedule and the weight EMA (Diffusion Policy's choices, all configurable)."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import ml_collections
+import optax
+
+
+def schedule(optim_cfg: ml_collections.ConfigDict, total_steps: int) -> optax.Schedule:
+  warmup = min(optim_cfg.warmup_steps, max(total_steps - 1, 0))
+  if optim_cfg.schedule == "cosine":
+    return optax.warmup_cosine_decay_schedule(0.0, optim_cfg.lr, warmup, max(total_steps, warmup + 1), 0.0)
+  if optim_cfg.schedule == "constant":
+    return optax.join_schedules([optax.linear_schedule(0.0, optim_cfg.lr, warmup),
+                                 optax.constant_schedule(optim_cfg.lr)], [warmup])
+  raise ValueError(f"unknown schedule {optim_cfg.schedule!r}; valid: cosine, constant")
+
+
+def optimizer(optim_cfg: ml_collections.ConfigDict, lr: optax.Schedule) -> optax.GradientTransformation:
+  return optax.chain(
+      optax.clip_by_global_norm(optim_cfg.grad_clip),
+      optax.adamw(lr, b1=optim_cfg.b1, b2=optim_cfg.b2, weight_decay=optim_cfg.weight_decay),
+  )
+
+
+def ema_decay(ema_cfg: ml_collections.ConfigDict, step: jax.Array) -> jax.Array:
+  """Diffusion Policy's EMAModel warmup: 1 - (1 + n / inv_gamma) ** -power, capped at max_decay.
+
+  ``step`` counts optimizer updates already applied (0 before the first)."""
+  n = jnp.maximum(step.astype(jnp.float32) - 1.0, 0.0)
+  decay = 1.0 - (1.0 + n / ema_cfg.inv_gamma) ** -ema_cfg.power
+  decay = jnp.clip(decay, 0.0, ema_cfg.max_decay)
+  return jnp.where(n <= 0.0, 0.0, decay) if ema_cfg.enabled else jnp.zeros_like(decay)
+
+
+def ema_update(ema_params, params, decay: jax.Array):
+  return jax.tree.map(lambda e, p: decay * e + (1.0 - decay) * p, ema_params, params)

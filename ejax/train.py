@@ -1,0 +1,254 @@
+"""Training: ``python -m ejax.train --exp NAME[:VARIANT] [--set key=value ...] [--workdir DIR] [--resume]``.
+
+The step is pure: ``train_step(state, batch, key) -> (state, metrics)``. Batches are gathered inside
+the compiled graph from windows that live on the device (``ejax.data.windows``), and
+``steps_per_call`` steps are fused with ``lax.scan``, so the host only logs. Every key is
+``fold_in(base, step)`` and every batch a pure function of the step, so a resumed run is the same
+computation as an uninterrupted one.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import pathlib
+import sys
+import time
+from typing import Any
+
+import chex
+import flax.struct
+import jax
+import jax.numpy as jnp
+import ml_collections
+import optax
+import tqdm
+
+from ejax import checkpoint, config, datasets, losses, metrics_log, optim
+from ejax.data import normalize, windows
+from ejax.model import policy_net
+
+# Fields that may change between a run and its resumption.
+RESUMABLE_CHANGES = ("train.stop_at_step", "train.time_limit_s", "train.log_every", "train.val_every",
+                     "run.workdir")
+
+
+@flax.struct.dataclass
+class TrainState:
+  step: jax.Array
+  params: Any
+  ema_params: Any
+  opt_state: Any
+
+
+@dataclasses.dataclass
+class Trainer:
+  cfg: ml_collections.ConfigDict
+  net: policy_net.PolicyNet
+  tx: optax.GradientTransformation
+  lr: optax.Schedule
+  train_data: windows.WindowData
+  val_data: windows.WindowData
+  stats: dict
+  info: dict
+  total_steps: int
+  steps_per_epoch: int
+
+
+def step_counts(train_cfg, num_windows: int) -> tuple[int, int]:
+  """(total optimizer steps, steps per epoch). An epoch is one pass over the windows (last partial
+  batch dropped); the total is rounded up to a multiple of ``steps_per_call``."""
+  steps_per_epoch = max(num_windows // train_cfg.batch_size, 1)
+  total = train_cfg.num_steps if train_cfg.num_steps > 0 else train_cfg.num_epochs * steps_per_epoch
+  k = train_cfg.steps_per_call
+  for key in ("ckpt_every", "stop_at_step"):
+    if getattr(train_cfg, key) % k:
+      raise config.ConfigError(f"train.{key}={getattr(train_cfg, key)} must be a multiple of "
+                               f"train.steps_per_call={k}")
+  if total <= 0:
+    raise config.ConfigError("train.num_steps or train.num_epochs must be > 0")
+  return math.ceil(total / k) * k, steps_per_epoch
+
+
+def make_trainer(cfg: ml_collections.ConfigDict) -> Trainer:
+  train_data, val_data, stats, info = datasets.build(cfg.data, cfg.seed)
+  net = policy_net.build(cfg.model, info["action_dim"], cfg.data.obs_horizon, cfg.data.horizon)
+  total, per_epoch = step_counts(cfg.train, train_data.num_windows)
+  lr = optim.schedule(cfg.optim, total)
+  return Trainer(cfg, net, optim.optimizer(cfg.optim, lr), lr, train_data, val_data, stats, info, total,
+                 per_epoch)
+
+
+def init_state(tr: Trainer, key: jax.Array) -> TrainState:
+  params = policy_net.init_params(tr.net, key, tr.info["obs_dim"])
+  # a copy, not an alias: the state is donated and one buffer cannot be donated twice
+  return TrainState(step=jnp.zeros((), jnp.int32), params=params, ema_params=jax.tree.map(jnp.copy, params),
+                    opt_state=tr.tx.init(params))
+
+
+def loss_fn(net: policy_net.PolicyNet, cfg, params, batch: dict, key: jax.Array):
+  key_noise, key_drop = jax.random.split(key)
+  num = cfg.loss.num_samples if cfg.model.head == "energy" else 1
+  noise = policy_net.draw_noise(net, key_noise, num, batch["obs"].shape[0], cfg.model.noise_dist)
+  samples_MxBxHxA = net.apply({"params": params}, batch["obs"], noise, deterministic=cfg.model.dropout == 0,
+                              rngs={"dropout": key_drop})
+  sample_mse = losses.mse(samples_MxBxHxA[0], batch["action"])
+  if cfg.model.head == "energy":
+    loss, parts = losses.energy_score(samples_MxBxHxA, batch["action"], cfg.loss.alpha)
+  else:
+    loss, parts = sample_mse, {}
+  return loss, {"sample_mse": sample_mse, **parts}
+
+
+def make_train_step(tr: Trainer):
+  """The pure step: ``train_step(state, batch, key) -> (state, metrics)``."""
+  cfg = tr.cfg
+
+  def train_step(state: TrainState, batch: dict, key: jax.Array):
+    (loss, aux), grads = jax.value_and_grad(
+        lambda p: loss_fn(tr.net, cfg, p, batch, key), has_aux=True)(state.params)
+    updates, opt_state = tr.tx.update(grads, state.opt_state, state.params)
+    params = optax.apply_updates(state.params, updates)
+    decay = optim.ema_decay(cfg.ema, state.step + 1)
+    ema_params = optim.ema_update(state.ema_params, params, decay)
+    metrics = {"loss": loss, "grad_norm": optax.tree.norm(grads), "param_norm": optax.tree.norm(params),
+               "lr": tr.lr(state.step), "ema_decay": decay, **aux}
+    return TrainState(state.step + 1, params, ema_params, opt_state), metrics
+
+  return train_step
+
+
+def batch_for_step(tr: Trainer, data: windows.WindowData, key_data: jax.Array, step: jax.Array) -> dict:
+  idx_B = windows.epoch_indices(key_data, data.num_windows, step // tr.steps_per_epoch,
+                                step % tr.steps_per_epoch, tr.cfg.train.batch_size)
+  return windows.gather(data, idx_B, tr.cfg.data.obs_horizon)
+
+
+def make_run_steps(tr: Trainer, max_traces: int | None = None):
+  """Jitted ``run(state, data, key_data, key_train) -> (state, metrics)``: ``steps_per_call`` fused steps,
+  metrics averaged over them. The state is donated. ``max_traces`` arms ``chex.assert_max_traces``
+  (its counter is global per function, so tests call ``chex.clear_trace_counter()`` first)."""
+  train_step = make_train_step(tr)
+
+  def run(state, data, key_data, key_train):
+    def body(state, _):
+      batch = batch_for_step(tr, data, key_data, state.step)
+      return train_step(state, batch, jax.random.fold_in(key_train, state.step))
+    state, metrics = jax.lax.scan(body, state, None, length=tr.cfg.train.steps_per_call)
+    return state, jax.tree.map(jnp.mean, metrics)
+
+  if max_traces is not None:
+    run = chex.assert_max_traces(run, n=max_traces)
+  return jax.jit(run, donate_argnums=0)
+
+
+def make_val_loss(tr: Trainer):
+  """Loss of the evaluation weights on (up to one batch of) validation windows, fixed noise."""
+  def val(params, data, key):
+    num = min(data.num_windows, tr.cfg.train.batch_size)
+    batch = windows.gather(data, jnp.arange(num), tr.cfg.data.obs_horizon)
+    loss, aux = loss_fn(tr.net, tr.cfg, params, batch, key)
+    return {"loss": loss, **aux}
+  return jax.jit(val)
+
+
+def keys(cfg) -> dict[str, jax.Array]:
+  key_init, key_data, key_train, key_val = jax.random.split(jax.random.key(cfg.seed), 4)
+  return {"init": key_init, "data": key_data, "train": key_train, "val": key_val}
+
+
+def eval_params(cfg, state: TrainState):
+  return state.ema_params if cfg.ema.enabled else state.params
+
+
+def record_for(tr: Trainer) -> dict:
+  """What the checkpoint stores beside the state: enough to rebuild the policy with no other file."""
+  return {"config": json.loads(tr.cfg.to_json()), "stats": normalize.to_json(tr.stats),
+          "info": {k: v for k, v in tr.info.items() if isinstance(v, (int, float, str))},
+          "obs_dim": tr.info["obs_dim"], "action_dim": tr.info["action_dim"]}
+
+
+def default_workdir(cfg) -> pathlib.Path:
+  return pathlib.Path(cfg.run.workdir or f"runs/{cfg.run.exp}-{cfg.run.variant}")
+
+
+def train(cfg: ml_collections.ConfigDict, workdir: str | pathlib.Path | None = None, resume: bool = False,
+          progress: bool = True) -> tuple[Trainer, TrainState]:
+  workdir = pathlib.Path(workdir) if workdir else default_workdir(cfg)
+  tr = make_trainer(cfg)
+  k = keys(cfg)
+  state = init_state(tr, k["init"])
+  mgr = checkpoint.manager(workdir, cfg.train.keep_ckpts)
+  if mgr.latest_step() is not None:
+    if not resume:
+      raise config.ConfigError(f"{workdir} already holds checkpoints (latest step {mgr.latest_step()}); "
+                               "pass --resume to continue it or choose another --workdir")
+    state, saved = checkpoint.restore(mgr, state)
+    changed = [d for d in config.diff(ml_collections.ConfigDict(saved["config"]), cfg)
+               if d not in RESUMABLE_CHANGES]
+    if changed:
+      raise config.ConfigError(f"cannot resume {workdir}: config differs from the checkpoint in {changed}")
+  record = record_for(tr)
+  (workdir / "config.json").write_text(json.dumps(record["config"], indent=2))
+  run_steps, val_loss = make_run_steps(tr), make_val_loss(tr)
+  log = metrics_log.MetricsLog(workdir)
+  step, start = int(state.step), time.monotonic()
+  first_step = step
+  stop = min(tr.total_steps, cfg.train.stop_at_step or tr.total_steps)
+  every = cfg.train.steps_per_call
+  bar = tqdm.tqdm(total=tr.total_steps, initial=step, unit="step", disable=not progress, dynamic_ncols=True,
+                  desc=f"{cfg.run.exp}:{cfg.run.variant}")
+  timed_out = False
+  try:
+    while step < stop:
+      state, metrics = run_steps(state, tr.train_data, k["data"], k["train"])
+      step += every
+      bar.update(every)
+      if step % cfg.train.log_every < every or step == stop:
+        metrics = jax.device_get(metrics)
+        elapsed = max(time.monotonic() - start, 1e-9)
+        log.write(step, metrics)
+        rate = (step - first_step) * cfg.train.batch_size / elapsed
+        bar.set_postfix(loss=f"{float(metrics['loss']):.4f}", lr=f"{float(metrics['lr']):.2e}",
+                        samples_per_s=f"{rate:.0f}")
+      if step % cfg.train.val_every < every or step == stop:
+        log.write(step, jax.device_get(val_loss(eval_params(cfg, state), tr.val_data, k["val"])), "val")
+      timed_out = bool(cfg.train.time_limit_s) and time.monotonic() - start > cfg.train.time_limit_s
+      if step % cfg.train.ckpt_every == 0 or step == stop or timed_out:
+        checkpoint.save(mgr, step, state, record)
+      if timed_out:
+        break
+  finally:
+    bar.close()
+    log.close()
+  if timed_out:
+    print(f"time limit reached at step {step}/{tr.total_steps}; continue with --resume", file=sys.stderr)
+  return tr, state
+
+
+def parse_args(argv):
+  p = argparse.ArgumentParser(prog="python -m ejax.train", description=__doc__.splitlines()[0])
+  p.add_argument("--exp", required=True, help="experiment NAME or NAME:VARIANT (files in experiments/)")
+  p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                 help="override a config field, e.g. --set train.batch_size=256 (repeatable)")
+  p.add_argument("--workdir", default=None, help="run directory (default runs/<exp>-<variant>)")
+  p.add_argument("--resume", action="store_true", help="continue from the latest checkpoint in --workdir")
+  p.add_argument("--no-progress", action="store_true", help="no progress bar")
+  return p.parse_args(argv)
+
+
+def main(argv=None) -> int:
+  args = parse_args(argv)
+  try:
+    cfg = config.apply_overrides(config.load(args.exp), args.overrides)
+    train(cfg, args.workdir, args.resume, progress=not args.no_progress)
+  except (config.ConfigError, FileNotFoundError) as e:
+    print(f"error: {e}", file=sys.stderr)
+    return 2
+  return 0
+
+
+if __name__ == "__main__":
+  sys.exit(main())

@@ -1,0 +1,83 @@
+"""Defaults every experiment starts from (the paper's, and Diffusion Policy's where the paper is silent)."""
+
+from __future__ import annotations
+
+import ml_collections
+
+
+def base_config() -> ml_collections.ConfigDict:
+  cfg = ml_collections.ConfigDict()
+  cfg.seed = 0
+
+  cfg.data = ml_collections.ConfigDict()
+  cfg.data.format = "zarr"            # zarr | robomimic_hdf5 | synthetic_bimodal
+  cfg.data.path = ""
+  cfg.data.obs_keys = ("state",)
+  cfg.data.action_key = "action"
+  cfg.data.obs_horizon = 2            # To
+  cfg.data.horizon = 16               # H, the predicted chunk
+  cfg.data.n_action_steps = 8         # Ta, executed before re-planning
+  cfg.data.val_ratio = 0.02
+  cfg.data.max_train_episodes = 0     # 0: all
+  cfg.data.split_seed = 42
+  cfg.data.filter_key = ""
+
+  cfg.model = ml_collections.ConfigDict()
+  cfg.model.width = 256               # DP-T's
+  cfg.model.depth = 8
+  cfg.model.num_heads = 4
+  cfg.model.mlp_ratio = 4
+  cfg.model.dropout = 0.0
+  cfg.model.attention = "full"        # full | causal | prefix
+  cfg.model.encoder_hidden = ()
+  cfg.model.head = "energy"           # energy | mse
+  cfg.model.head_depth = 3
+  cfg.model.head_width = 512
+  cfg.model.conditioning = "adaln"    # adaln | concat
+  cfg.model.noise_dim = 64
+  cfg.model.noise_dist = "uniform_half"  # uniform_half | uniform_one | normal
+  cfg.model.noise_per_step = True     # False: one noise draw shared by the whole chunk
+
+  cfg.loss = ml_collections.ConfigDict()
+  cfg.loss.alpha = 1.0
+  cfg.loss.num_samples = 2            # M; 2 is the paper's loss
+
+  cfg.optim = ml_collections.ConfigDict()
+  cfg.optim.lr = 1e-4
+  cfg.optim.b1 = 0.9
+  cfg.optim.b2 = 0.95
+  cfg.optim.weight_decay = 1e-3
+  cfg.optim.warmup_steps = 500
+  cfg.optim.schedule = "cosine"       # cosine | constant
+  cfg.optim.grad_clip = 1.0
+
+  cfg.ema = ml_collections.ConfigDict()
+  cfg.ema.enabled = True
+  cfg.ema.power = 0.75                # Diffusion Policy's EMAModel schedule
+  cfg.ema.inv_gamma = 1.0
+  cfg.ema.max_decay = 0.9999
+
+  cfg.train = ml_collections.ConfigDict()
+  cfg.train.batch_size = 1024
+  cfg.train.num_epochs = 600
+  cfg.train.num_steps = 0             # > 0 overrides num_epochs
+  cfg.train.steps_per_call = 1        # optimizer steps fused into one compiled call (lax.scan)
+  cfg.train.log_every = 100
+  cfg.train.ckpt_every = 5000
+  cfg.train.keep_ckpts = 2
+  cfg.train.val_every = 1000
+  cfg.train.stop_at_step = 0          # > 0: checkpoint and stop there (resume with --resume)
+  cfg.train.time_limit_s = 0.0        # > 0: checkpoint and stop after this long
+
+  cfg.eval = ml_collections.ConfigDict()
+  cfg.eval.enabled = False
+  cfg.eval.env = ""
+  cfg.eval.num_envs = 0
+  cfg.eval.max_steps = 300
+  cfg.eval.seed_start = 100000
+
+  cfg.run = ml_collections.ConfigDict()
+  cfg.run.workdir = ""                # default: runs/<exp>-<variant>
+  cfg.run.exp = ""
+  cfg.run.variant = ""
+  return cfg

@@ -1,0 +1,59 @@
+"""PushT from low-dimensional state (9 keypoints + agent position, 20 numbers), Energy Policy.
+
+Data: Diffusion Policy's 206 human demonstrations, first 90 episodes for training as DP does.
+
+    python -m ejax.train --exp pusht
+    python -m ejax.train --exp pusht:smoke          # seconds on a CPU; what the tests run
+
+Result: recorded in benchmarks/RESULTS.md once measured on the GPU (issue 5).
+"""
+
+from __future__ import annotations
+
+import os
+import pathlib
+
+import ml_collections
+
+from experiments import _base
+
+VARIANTS = ("default", "smoke")
+
+_REPO = pathlib.Path(__file__).resolve().parents[1]
+_DEFAULT_ZARR = _REPO.parent / "shared" / "data" / "pusht" / "pusht_cchi_v7_replay.zarr"
+
+
+def get_config(variant: str = "default") -> ml_collections.ConfigDict:
+  cfg = _base.base_config()
+  cfg.data.format = "zarr"
+  cfg.data.path = os.environ.get("EJAX_PUSHT_ZARR", str(_DEFAULT_ZARR))
+  cfg.data.obs_keys = ("keypoint", "state[0:2]")
+  cfg.data.action_key = "action"
+  cfg.data.max_train_episodes = 90
+  cfg.data.val_ratio = 0.02
+  cfg.data.split_seed = 42
+  cfg.train.num_epochs = 600
+  cfg.train.steps_per_call = 10
+  cfg.eval.enabled = True
+  cfg.eval.env = "pusht"
+  cfg.eval.num_envs = 1000
+  cfg.eval.max_steps = 300
+  if variant == "smoke":
+    cfg.model.width = 32
+    cfg.model.depth = 1
+    cfg.model.num_heads = 2
+    cfg.model.head_width = 64
+    cfg.model.head_depth = 1
+    cfg.model.noise_dim = 8
+    cfg.data.max_train_episodes = 4
+    cfg.train.batch_size = 32
+    cfg.train.num_epochs = 0
+    cfg.train.num_steps = 20
+    cfg.train.steps_per_call = 5
+    cfg.train.log_every = 5
+    cfg.train.ckpt_every = 10
+    cfg.train.val_every = 10
+    cfg.optim.warmup_steps = 5
+    cfg.eval.num_envs = 4
+    cfg.eval.max_steps = 20
+  return cfg

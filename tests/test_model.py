@@ -1,0 +1,99 @@
+"""Model shapes, the adaLN-Zero identity at init, attention masks, one-pass sampling."""
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+import ml_collections
+import numpy as np
+import pytest
+
+from ejax.model import energy_head, policy_net, transformer
+from experiments import _base
+
+
+def tiny_net(**overrides):
+  cfg = _base.base_config().model
+  cfg.update(dict(width=32, depth=2, num_heads=2, head_width=48, head_depth=3, noise_dim=8, **overrides))
+  return policy_net.build(ml_collections.ConfigDict(cfg), action_dim=2, obs_horizon=2, horizon=16)
+
+
+def test_sample_actions_shape_and_noise_dependence():
+  net = tiny_net()
+  params = policy_net.init_params(net, jax.random.key(0), obs_dim=20)
+  # perturb the zero-initialised modulation so samples depend on the noise
+  params = jax.tree.map(lambda p: p + 0.05, params)
+  sample = jax.jit(policy_net.make_sampler(net, "uniform_half"), static_argnums=3)
+  acts = sample(params, jnp.ones((5, 2, 20)), jax.random.key(1), 3)
+  assert acts.shape == (3, 5, 16, 2)
+  assert float(jnp.std(acts, axis=0).mean()) > 0  # different noise, different samples
+
+
+def test_transformer_runs_once_per_observation():
+  """S samples cost one transformer pass: the jaxpr holds the attention ops once, whatever S is."""
+  net = tiny_net()
+  params = policy_net.init_params(net, jax.random.key(0), obs_dim=4)
+  sample = policy_net.make_sampler(net, "normal")
+  def count_dots(s):
+    jaxpr = jax.make_jaxpr(lambda p, o, k: sample(p, o, k, s))(params, jnp.ones((3, 2, 4)), jax.random.key(0))
+    return str(jaxpr).count("dot_general")
+  assert count_dots(1) == count_dots(64)
+
+
+@pytest.mark.parametrize("dist", energy_head.NOISE_DISTS)
+def test_noise_distributions(dist):
+  x = energy_head.sample_noise(jax.random.key(0), (20000,), dist)
+  bounds = {"uniform_half": 0.5, "uniform_one": 1.0}
+  if dist in bounds:
+    assert float(jnp.abs(x).max()) <= bounds[dist]
+    np.testing.assert_allclose(float(jnp.var(x)), (2 * bounds[dist]) ** 2 / 12, rtol=0.05)
+  else:
+    np.testing.assert_allclose(float(jnp.std(x)), 1.0, rtol=0.05)
+
+
+def test_adaln_zero_blocks_are_identity_at_init():
+  block = energy_head.AdaLNBlock(width=16)
+  x, cond = jax.random.normal(jax.random.key(0), (2, 4, 16)), jax.random.normal(jax.random.key(1), (2, 4, 16))
+  params = block.init(jax.random.key(2), x, cond)
+  np.testing.assert_array_equal(block.apply(params, x, cond), x)
+  # and inside a full head: each block's output equals its input, so the head ignores the noise
+  head = energy_head.EnergyHead(action_dim=2, depth=3, width=16)
+  z = jax.random.normal(jax.random.key(3), (4, 32))
+  hp = head.init(jax.random.key(4), z, jnp.zeros((4, 8)))
+  _, inter = head.apply(hp, z, jax.random.normal(jax.random.key(5), (4, 8)),
+                        capture_intermediates=lambda m, _: isinstance(m, energy_head.AdaLNBlock))
+  x_in = nn.Dense(16).apply({"params": hp["params"]["input"]}, z)
+  for i in range(3):
+    np.testing.assert_allclose(inter["intermediates"][f"block{i}"]["__call__"][0], x_in, atol=1e-6)
+  a = head.apply(hp, z, jnp.zeros((4, 8)))
+  b = head.apply(hp, z, jnp.ones((4, 8)))
+  np.testing.assert_allclose(a, b, atol=1e-6)
+
+
+def test_concat_ablation_depends_on_noise_at_init():
+  head = energy_head.EnergyHead(action_dim=2, depth=2, width=16, conditioning="concat")
+  z = jnp.ones((3, 8))
+  hp = head.init(jax.random.key(0), z, jnp.zeros((3, 4)))
+  assert not np.allclose(head.apply(hp, z, jnp.zeros((3, 4))), head.apply(hp, z, jnp.ones((3, 4))))
+
+
+def test_attention_masks():
+  full = transformer.attention_mask("full", 2, 3)
+  causal = transformer.attention_mask("causal", 2, 3)
+  prefix = transformer.attention_mask("prefix", 2, 3)
+  assert full.all()
+  np.testing.assert_array_equal(causal, np.tril(np.ones((5, 5), bool)))
+  assert not prefix[:2, 2:].any() and prefix[2:].all() and prefix[:2, :2].all()
+  with pytest.raises(ValueError, match="valid"):
+    transformer.attention_mask("sideways", 2, 3)
+
+
+def test_causal_attention_blocks_future_tokens():
+  """Under the causal mask the first action token's output ignores later action tokens' embeddings."""
+  net = tiny_net(attention="causal")
+  params = policy_net.init_params(net, jax.random.key(0), obs_dim=4)
+  obs = jnp.ones((1, 2, 4))
+  z = net.apply({"params": params}, obs, method=policy_net.PolicyNet.encode)
+  moved = dict(params, action_tokens=params["action_tokens"].at[5:].add(1.0))
+  z2 = net.apply({"params": moved}, obs, method=policy_net.PolicyNet.encode)
+  np.testing.assert_allclose(z[:, :5], z2[:, :5], atol=1e-5)
+  assert not np.allclose(z[:, 5:], z2[:, 5:])

@@ -1,0 +1,96 @@
+"""The train step: traces once, learns, resumes bit-exactly, checkpoints atomically."""
+
+import json
+
+import chex
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from ejax import checkpoint, config, metrics_log, optim, train
+
+
+def smoke(*overrides):
+  return config.apply_overrides(config.load("bimodal:smoke"), list(overrides))
+
+
+def test_step_traces_once_and_loss_falls():
+  cfg = smoke("train.num_steps=150", "train.steps_per_call=5", "optim.lr=3e-3")
+  tr = train.make_trainer(cfg)
+  k = train.keys(cfg)
+  state = train.init_state(tr, k["init"])
+  chex.clear_trace_counter()
+  run = train.make_run_steps(tr, max_traces=1)  # raises if a call ever retraces
+  losses = []
+  for _ in range(30):
+    state, m = run(state, tr.train_data, k["data"], k["train"])
+    losses.append(float(m["loss"]))
+  assert int(state.step) == 150
+  assert np.mean(losses[-5:]) < 0.6 * np.mean(losses[:2]), losses
+  assert all(np.isfinite(losses))
+
+
+def test_train_step_is_pure_and_reports_metrics():
+  cfg = smoke()
+  tr = train.make_trainer(cfg)
+  state = train.init_state(tr, jax.random.key(0))
+  batch = train.batch_for_step(tr, tr.train_data, jax.random.key(1), jnp.int32(0))
+  step = jax.jit(train.make_train_step(tr))
+  s1, m1 = step(state, batch, jax.random.key(2))
+  s2, m2 = step(state, batch, jax.random.key(2))
+  chex.assert_trees_all_equal(s1.params, s2.params)
+  assert {"loss", "grad_norm", "param_norm", "lr", "ema_decay"} <= set(m1)
+  assert int(s1.step) == 1 and float(m1["grad_norm"]) > 0
+
+
+def test_ema_schedule_matches_diffusion_policy():
+  cfg = smoke().ema
+  decays = [float(optim.ema_decay(cfg, jnp.int32(s))) for s in (0, 1, 2, 11, 10**9)]
+  # DP EMAModel: step n = optimization_step - 1; decay = 1 - (1 + n)^-0.75, 0 for n <= 0
+  np.testing.assert_allclose(decays, [0.0, 0.0, 1 - 2 ** -0.75, 1 - 11 ** -0.75, 0.9999], rtol=1e-5)
+
+
+def test_resume_reproduces_uninterrupted_run(tmp_path):
+  straight_tr, straight = train.train(smoke(), tmp_path / "straight", progress=False)
+  _, first = train.train(smoke("train.stop_at_step=10"), tmp_path / "split", progress=False)
+  assert int(first.step) == 10
+  _, resumed = train.train(smoke(), tmp_path / "split", resume=True, progress=False)
+  assert int(resumed.step) == int(straight.step) == straight_tr.total_steps == 20
+  chex.assert_trees_all_equal(resumed.params, straight.params)
+  chex.assert_trees_all_equal(resumed.ema_params, straight.ema_params)
+  chex.assert_trees_all_equal(resumed.opt_state, straight.opt_state)
+  rows = metrics_log.read_jsonl(tmp_path / "split" / "metrics.jsonl")
+  assert [r["step"] for r in rows if "train/loss" in r] == [5, 10, 15, 20]
+
+
+def test_refuses_to_overwrite_or_resume_a_different_config(tmp_path):
+  train.train(smoke("train.stop_at_step=10"), tmp_path, progress=False)
+  with pytest.raises(config.ConfigError, match="--resume"):
+    train.train(smoke(), tmp_path, progress=False)
+  with pytest.raises(config.ConfigError, match="optim.lr"):
+    train.train(smoke("optim.lr=0.5"), tmp_path, resume=True, progress=False)
+
+
+def test_checkpoint_holds_everything_and_survives_an_interrupted_save(tmp_path):
+  cfg = smoke()
+  tr, state = train.train(cfg, tmp_path, progress=False)
+  # a save killed midway leaves orbax's temporary directory behind: it must be ignored
+  partial = tmp_path / "checkpoints" / "30.orbax-checkpoint-tmp-1234567"
+  (partial / "state").mkdir(parents=True)
+  (partial / "state" / "garbage").write_bytes(b"\x00" * 10)
+  mgr = checkpoint.manager(tmp_path)
+  assert mgr.latest_step() == 20
+  restored, record = checkpoint.restore(mgr, train.init_state(tr, jax.random.key(9)))
+  chex.assert_trees_all_equal(restored.params, state.params)
+  assert record["config"]["model"]["width"] == cfg.model.width
+  assert set(record["stats"]) == {"obs", "action"} and record["action_dim"] == 2
+  json.dumps(record)
+  _, rec_only = checkpoint.restore_record(tmp_path)
+  assert rec_only == record
+
+
+def test_time_limit_checkpoints_and_stops(tmp_path):
+  _, state = train.train(smoke("train.time_limit_s=1e-9"), tmp_path, progress=False)
+  assert int(state.step) == 5
+  assert checkpoint.manager(tmp_path).latest_step() == 5

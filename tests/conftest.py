@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import os
 import pathlib
 
@@ -53,3 +54,29 @@ def write_replay_zarr(tmp_path):
     return path
 
   return write
+
+
+def _need_module(name: str):
+  """Import a test-only dependency; skip without it, except under CI where it must be installed."""
+  try:
+    return importlib.import_module(name)
+  except ImportError as err:
+    msg = f"{name} not importable ({err}); install gym-pusht as in scripts/setup.sh"
+    if os.environ.get("CI", "").lower() == "true":
+      pytest.fail(msg + " -- under CI the reference must be present")
+    pytest.skip(msg)
+
+
+@pytest.fixture(scope="session")
+def pusht_reference():
+  """envs.pusht.reference (gym-pusht / pymunk helpers); skips without gym-pusht unless CI=true."""
+  _need_module("gym_pusht")
+  return importlib.import_module("envs.pusht.reference")
+
+
+@pytest.fixture(scope="session")
+def pusht_env():
+  """One PushT env for the whole session (its jitted functions compile once per shape)."""
+  from envs.pusht import env as pusht_env_module
+
+  return pusht_env_module.PushT(max_steps=300)

@@ -1,0 +1,18 @@
+"""Plain name -> constructor table for the MJX tasks."""
+
+from __future__ import annotations
+
+from typing import Any, Callable
+
+from envs.pusht import env as pusht_env
+
+ENVS: dict[str, Callable[..., Any]] = {
+  "pusht": pusht_env.PushT,
+}
+
+
+def make(name: str, **kwargs) -> Any:
+  """make("pusht", max_steps=300) -> env with reset(key), reset_to(state_5), step(state, action)."""
+  if name not in ENVS:
+    raise KeyError(f"unknown env {name!r}; known: {sorted(ENVS)}")
+  return ENVS[name](**kwargs)

@@ -80,3 +80,11 @@ def pusht_env():
   from envs.pusht import env as pusht_env_module
 
   return pusht_env_module.PushT(max_steps=300)
+
+
+@pytest.fixture(scope="session")
+def pusht_jit(pusht_env):
+  """(jit(reset_to), jit(step)) of the session env, single (unbatched) env: compiled once per session."""
+  import jax
+
+  return jax.jit(pusht_env.reset_to, static_argnames=("legacy", "settle")), jax.jit(pusht_env.step)

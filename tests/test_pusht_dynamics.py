@@ -2,19 +2,12 @@
 
 from __future__ import annotations
 
-import functools
-
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from envs.pusht import fidelity, physics
-
-
-@functools.lru_cache(maxsize=None)
-def _jitted(env):
-  return jax.jit(env.reset_to), jax.jit(env.step)
 
 
 @pytest.fixture(scope="module")
@@ -30,16 +23,16 @@ def mjx_next(pusht_env, transitions):
   return fidelity.mjx_one_step(pusht_env, transitions, chunk=256)
 
 
-def test_agent_check_value(pusht_env):
-  reset_to, step = _jitted(pusht_env)
+def test_agent_check_value(pusht_jit):
+  reset_to, step = pusht_jit
   state = reset_to(jnp.array([100.0, 100.0, 300.0, 200.0, 1.0]))
   state = step(state, jnp.array([256.0, 256.0]))
   np.testing.assert_allclose(np.asarray(state.obs["agent_pos"]), [146.1248, 146.1248], atol=1e-4)
   np.testing.assert_allclose(np.asarray(state.obs["state"][:2]), [146.1248, 146.1248], atol=1e-4)
 
 
-def test_agent_follows_reference_pd_law(pusht_env, pusht_reference):
-  reset_to, step = _jitted(pusht_env)
+def test_agent_follows_reference_pd_law(pusht_jit, pusht_reference):
+  reset_to, step = pusht_jit
   rng = np.random.default_rng(0)
   init = np.array([120.0, 380.0, 300.0, 200.0, 0.3])
   actions = rng.uniform(20, 490, (25, 2))

@@ -160,9 +160,136 @@ def mjx_replay(env: pusht_env.PushT, demos, from_seed: bool = False) -> dict[str
   # The pose after action t is recorded at t + 1; the last recorded frame is end - 1 (after action end - 2).
   final = poses_NxTx3[np.arange(len(bounds)), lengths - 2]
   target = np.stack([demos["state"][e - 1, 2:5] for _, e in bounds])
-  cov = np.asarray(jax.jit(jax.vmap(geometry.coverage))(jnp.asarray(final, jnp.float32)))
-  cov_ref = np.asarray(jax.jit(jax.vmap(geometry.coverage))(jnp.asarray(target, jnp.float32)))
+  cov_fn = jax.jit(jax.vmap(geometry.coverage))
+  cov = np.asarray(cov_fn(jnp.asarray(final, jnp.float32)))
+  cov_ref = np.asarray(cov_fn(jnp.asarray(target, jnp.float32)))
+  # Overlap of the replayed final T with the recorded final T (area fraction; 1 = same pose).
+  overlap = np.asarray(cov_fn(jnp.asarray(final, jnp.float32), jnp.asarray(target, jnp.float32)))
   first_err, _ = pose_errors(first_Nx3, np.stack([demos["state"][s, 2:5] for s, _ in bounds]))
   final_err, final_ang = pose_errors(final, target)
   return {"final_err": final_err, "final_ang": final_ang, "coverage": cov, "coverage_ref": cov_ref,
-          "first_err": first_err}
+          "overlap": overlap, "first_err": first_err}
+
+
+def pymunk_replay(demos) -> np.ndarray:
+  """The reference replaying every demo from its recorded first state (fresh space, angle first): final
+  block error per episode."""
+  from envs.pusht import reference
+
+  ref_env, errs = reference.make_env(), []
+  for s, e in episode_bounds(demos["episode_ends"]):
+    reference.place(ref_env, demos["state"][s, :2], np.zeros(2), demos["state"][s, 2:5])
+    for t in range(s, e - 1):
+      ref_env.step(demos["action"][t])
+    errs.append(pose_errors(reference.block_pose(ref_env)[None], demos["state"][e - 1 : e, 2:5])[0][0])
+  return np.array(errs)
+
+
+# -- report ----------------------------------------------------------------------------------------
+def _stats(err, ang=None) -> str:
+  text = f"median {np.median(err):.4f} px, p95 {np.percentile(err, 95):.4f} px, max {np.max(err):.3f} px"
+  if ang is not None:
+    text += f"; angle median {np.median(ang):.5f} rad, p95 {np.percentile(ang, 95):.4f} rad"
+  return text
+
+
+def _replay_rows(name, r) -> list[str]:
+  n, worst = len(r["final_err"]), np.argsort(r["final_err"])[-3:][::-1]
+  return [
+    f"- {name}: final block error {_stats(r['final_err'])}; worst episodes "
+    + ", ".join(f"{i} ({r['final_err'][i]:.1f} px)" for i in worst),
+    f"  - overlap with the recorded final pose > 0.8: **{int((r['overlap'] > 0.8).sum())}/{n}**;"
+    f" goal coverage > 0.8: {int((r['coverage'] > 0.8).sum())}/{n} (recorded demos:"
+    f" {int((r['coverage_ref'] > 0.8).sum())}/{n}); first-state error max {r['first_err'].max():.2g} px",
+  ]
+
+
+def report(zarr_path, with_pymunk: bool = True) -> str:
+  """All the measurements, as the FIDELITY.md text."""
+  import datetime
+  import platform
+  import time
+
+  t_start = time.time()
+  env, demos = pusht_env.PushT(), load_demos(zarr_path)
+  tr = transitions(demos)
+  moved = tr["moved"]
+  mjx_next = mjx_one_step(env, tr)
+  cpu_next = cpu_one_step(env.mj_model, tr)
+  e_mjx, a_mjx = pose_errors(mjx_next, tr["next_block"])
+  e_cpu, a_cpu = pose_errors(cpu_next, tr["next_block"])
+  e_mc, a_mc = pose_errors(mjx_next, cpu_next)
+  e_static, _ = pose_errors(tr["block"], tr["next_block"])
+  replay_first, replay_seed = mjx_replay(env, demos, from_seed=False), mjx_replay(env, demos, from_seed=True)
+  opt = env.mj_model.opt
+  lines = [
+    "# PushT MJX fidelity on the 206 human demonstrations",
+    "",
+    f"Command: `python -m envs.pusht.fidelity --zarr {zarr_path}`  ",
+    f"Date: {datetime.date.today().isoformat()}; host CPU ({platform.machine()}, jax backend "
+    f"{jax.default_backend()}), jax {jax.__version__}, mujoco/mjx {mujoco.__version__}; MJX in float32 under"
+    f" jit(vmap); Newton {opt.iterations} iterations / {opt.ls_iterations} line-search;"
+    " run time {runtime} s.",
+    "",
+    f"## (a) Teacher-forced one step: {moved.sum()} moved of {len(moved)} transitions",
+    "Targets: median <= 0.2 px, p95 <= 0.6 px, angle median <= 0.001 rad (moved transitions).",
+    "",
+    f"- **MJX**: {_stats(e_mjx[moved], a_mjx[moved])}",
+    f"- CPU MuJoCo (float64, same model and substep order): {_stats(e_cpu[moved], a_cpu[moved])}",
+    f"- MJX vs CPU MuJoCo, all transitions: {_stats(e_mc, a_mc)}",
+    f"- MJX, all transitions: {_stats(e_mjx, a_mjx)}",
+    f"- baseline \"block never moves\" (moved): {_stats(e_static[moved])}",
+  ]
+  if with_pymunk:
+    ref_next = pymunk_one_step(tr)
+    e_ref, a_ref = pose_errors(ref_next, tr["next_block"])
+    e_mr, a_mr = pose_errors(mjx_next, ref_next)
+    lines += [
+      f"- reference pymunk itself, stateless (moved): {_stats(e_ref[moved], a_ref[moved])}. The floor:"
+      " the recorded states lack the block velocity pending from the previous contact solve.",
+      "",
+      "## (b) MJX vs the stateless reference pymunk (gym-pusht 0.1.8) on identical inputs",
+      "Targets: median <= 0.05 px, p95 <= 0.1 px (moved transitions).",
+      "",
+      f"- **moved**: {_stats(e_mr[moved], a_mr[moved])}",
+      f"- all transitions: {_stats(e_mr, a_mr)}",
+    ]
+  lines += [
+    "",
+    "## (c) Open-loop replay of every demo with its recorded actions (MJX, all 206 in one vmap)",
+    "Targets: >= 204/206 end with coverage > 0.8, final block error median <= 0.1 px.",
+    "",
+    "\"Coverage\" is read as the overlap of the replayed final T with the recorded final T (area fraction,",
+    "as the goal coverage but with the recorded final pose as the goal; the reference replay: 206/206).",
+    "Goal coverage itself cannot be the target: the demos end near, not on, the goal, and only"
+    f" {int((replay_first['coverage_ref'] > 0.8).sum())}/206 recorded final states have goal coverage > 0.8.",
+    "",
+  ]
+  lines += _replay_rows("**from the recorded first state** (angle first, agent at rest, no settling substep)",
+                        replay_first)
+  lines += _replay_rows("from DP's reset of RandomState(episode index) (legacy order + settling substep)",
+                        replay_seed)
+  if with_pymunk:
+    ref_err = pymunk_replay(demos)
+    lines.append(f"- reference pymunk from the recorded first state: final block error {_stats(ref_err)}")
+  return ("\n".join(lines) + "\n").replace("{runtime}", f"{time.time() - t_start:.0f}")
+
+
+def main(argv=None) -> None:
+  import argparse
+
+  parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+  parser.add_argument("--zarr", default=str(DEFAULT_ZARR))
+  parser.add_argument("--out", default=str(pathlib.Path(__file__).with_name("FIDELITY.md")))
+  parser.add_argument("--no-pymunk", action="store_true", help="skip the gym-pusht comparisons")
+  parser.add_argument("--notes", default=None, help="a markdown file appended as discussion")
+  args = parser.parse_args(argv)
+  text = report(args.zarr, with_pymunk=not args.no_pymunk)
+  if args.notes:
+    text += "\n" + pathlib.Path(args.notes).read_text()
+  print(text)
+  pathlib.Path(args.out).write_text(text)
+
+
+if __name__ == "__main__":
+  main()

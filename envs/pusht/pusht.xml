@@ -7,7 +7,8 @@
   <compiler angle="radian" autolimits="true"/>
   <option timestep="0.01" gravity="0 0 0" integrator="Euler" solver="Newton" cone="pyramidal"
           iterations="100" ls_iterations="50" tolerance="1e-10">
-    <flag frictionloss="disable" limit="disable" equality="disable" actuation="disable"/>
+    <!-- eulerdamp is a no-op without joint damping; the rest are unused features MJX would still run. -->
+    <flag frictionloss="disable" limit="disable" equality="disable" actuation="disable" eulerdamp="disable"/>
   </option>
   <default>
     <!-- Frictionless (condim 1), nearly hard, critically-overdamped contacts. -->

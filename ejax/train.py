@@ -26,7 +26,7 @@ import ml_collections
 import optax
 import tqdm
 
-from ejax import checkpoint, config, datasets, losses, metrics_log, optim
+from ejax import checkpoint, config, datasets, losses, metrics_log, optim, report, train_eval
 from ejax.data import normalize, windows
 from ejax.model import policy_net
 
@@ -193,6 +193,12 @@ def train(cfg: ml_collections.ConfigDict, workdir: str | pathlib.Path | None = N
   record = record_for(tr)
   (workdir / "config.json").write_text(json.dumps(record["config"], indent=2))
   run_steps, val_loss = make_run_steps(tr), make_val_loss(tr)
+  evaluator = None
+  if cfg.eval.enabled:
+    evaluator = train_eval.RunEvaluator(cfg, tr.stats, tr.info["action_dim"], workdir)
+  if evaluator and (workdir / "metrics.jsonl").exists():  # a resumed run keeps its evaluation history
+    evaluator.history = [{"step": r["step"], "score": r["eval/score"]}
+                         for r in metrics_log.read_jsonl(workdir / "metrics.jsonl") if "eval/score" in r]
   log = metrics_log.MetricsLog(workdir)
   step, start = int(state.step), time.monotonic()
   first_step = step
@@ -213,8 +219,17 @@ def train(cfg: ml_collections.ConfigDict, workdir: str | pathlib.Path | None = N
         rate = (step - first_step) * cfg.train.batch_size / elapsed
         bar.set_postfix(loss=f"{float(metrics['loss']):.4f}", lr=f"{float(metrics['lr']):.2e}",
                         samples_per_s=f"{rate:.0f}")
+        if not progress:
+          print(f"step {step}/{tr.total_steps} loss {float(metrics['loss']):.4f} "
+                f"lr {float(metrics['lr']):.2e} samples/s {rate:.0f}", flush=True)
       if step % cfg.train.val_every < every or step == stop:
         log.write(step, jax.device_get(val_loss(eval_params(cfg, state), tr.val_data, k["val"])), "val")
+      if evaluator and cfg.eval.every_steps and step % cfg.eval.every_steps < every and step < stop:
+        summary = evaluator.periodic(eval_params(cfg, state), step, step / tr.steps_per_epoch)
+        log.write(step, {"score": summary["score"], "success": summary["success"]["mean"]}, "eval")
+        if not progress:
+          print(f"step {step} eval score {summary['score']:.3f} success {summary['success']['mean']:.3f}",
+                flush=True)
       timed_out = bool(cfg.train.time_limit_s) and time.monotonic() - start > cfg.train.time_limit_s
       if step % cfg.train.ckpt_every == 0 or step == stop or timed_out:
         checkpoint.save(mgr, step, state, record)
@@ -223,9 +238,45 @@ def train(cfg: ml_collections.ConfigDict, workdir: str | pathlib.Path | None = N
   finally:
     bar.close()
     log.close()
+  train_seconds = time.monotonic() - start
   if timed_out:
     print(f"time limit reached at step {step}/{tr.total_steps}; continue with --resume", file=sys.stderr)
+  elif step == tr.total_steps:
+    finish(tr, state, workdir, evaluator, log_dir=workdir, train_seconds=train_seconds,
+           steps_this_run=step - first_step, progress=progress)
   return tr, state
+
+
+def finish(tr: Trainer, state: TrainState, workdir: pathlib.Path, evaluator, log_dir, train_seconds: float,
+           steps_this_run: int, progress: bool) -> dict:
+  """Final evaluation, recordings and the report."""
+  cfg = tr.cfg
+  summary = {"exp": f"{cfg.run.exp}:{cfg.run.variant}",
+             "command": "python -m ejax.train " + " ".join(sys.argv[1:]),
+             "train_steps": tr.total_steps, "epochs": tr.total_steps / tr.steps_per_epoch,
+             "batch_size": cfg.train.batch_size, "params": policy_net.count_params(state.params),
+             "train_seconds": train_seconds, "train_steps_per_s": steps_this_run / max(train_seconds, 1e-9),
+             "data": {k: v for k, v in tr.info.items() if isinstance(v, (int, float, str))}}
+  if evaluator:
+    from ejax import record
+    from envs.pusht import render
+    episodes = cfg.eval.final_episodes or cfg.eval.num_envs
+    final, _, trace, run_s = evaluator.run(eval_params(cfg, state), episodes, cfg.eval.seed_start,
+                                           cfg.eval.record_episodes)
+    compile_s = evaluator.compile_seconds[(episodes, cfg.eval.record_episodes)]
+    summary.update(final_eval=final, eval_seconds=run_s, eval_compile_seconds=compile_s,
+                   protocol_score=evaluator.protocol_score(), best_k=cfg.eval.best_k,
+                   eval_history=evaluator.history)
+    if cfg.eval.record_episodes:
+      record.write_videos(trace, workdir / "videos", render.frame)
+      record.write_mcap(trace, workdir / "episodes.mcap")
+    if progress:
+      ms = final["max_reward"]
+      print(f"final evaluation, {episodes} episodes: score {ms['mean']:.3f} "
+            f"(95% CI {ms['ci95'][0]:.3f}-{ms['ci95'][1]:.3f}), success {final['success']['mean']:.3f}")
+  report.plot_learning_curve(workdir, tr.steps_per_epoch)
+  report.write(workdir, summary)
+  return summary
 
 
 def parse_args(argv):

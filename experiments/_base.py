@@ -37,6 +37,7 @@ def base_config() -> ml_collections.ConfigDict:
   cfg.model.noise_dim = 64
   cfg.model.noise_dist = "uniform_half"  # uniform_half | uniform_one | normal
   cfg.model.noise_per_step = True     # False: one noise draw shared by the whole chunk
+  cfg.model.compute_dtype = "float32"  # bfloat16: mixed precision (parameters stay float32)
 
   cfg.loss = ml_collections.ConfigDict()
   cfg.loss.alpha = 1.0
@@ -74,7 +75,12 @@ def base_config() -> ml_collections.ConfigDict:
   cfg.eval.env = ""
   cfg.eval.num_envs = 0
   cfg.eval.max_steps = 300
-  cfg.eval.seed_start = 100000
+  cfg.eval.seed_start = 100000       # Diffusion Policy's test seeds: 100000, 100001, ...
+  cfg.eval.every_steps = 0            # periodic evaluation during training (0: only at the end)
+  cfg.eval.final_episodes = 0         # episodes of the final evaluation (0: num_envs)
+  cfg.eval.best_k = 3                 # best-k checkpoints kept by score; the protocol averages them
+  cfg.eval.record_episodes = 4        # episodes of the final evaluation saved as MP4 + MCAP
+  cfg.eval.seed = 0                   # policy noise
 
   cfg.run = ml_collections.ConfigDict()
   cfg.run.workdir = ""                # default: runs/<exp>-<variant>

@@ -27,7 +27,7 @@ from __future__ import annotations
 import numpy as np
 
 from ejax.data import episodes as episodes_lib
-from ejax.data import errors, normalize, obs_spec, robomimic_hdf5, sequence, split, windows, zarr_replay
+from ejax.data import errors, normalize, obs_spec, robomimic_hdf5, sequence, split, windows
 
 _NORMALISED_TOL = 1e-5  # float32 rounding of x * scale + offset at the range ends
 
@@ -47,6 +47,8 @@ def read(cfg) -> tuple[episodes_lib.Dataset, dict[str, np.ndarray], np.ndarray]:
     action_key = cfg.action_key or "action"
     if action_key in keys:
       raise ValueError(f"action key '{action_key}' is also an observation key")
+    from ejax.data import zarr_replay  # imported only when needed: HDF5-only machines lack zarr
+
     ds = zarr_replay.read(cfg.path, keys + [action_key],
                           allow_missing_chunks=bool(_get(cfg, "allow_missing_chunks", False)))
     obs = {k: ds.data[k] for k in keys}

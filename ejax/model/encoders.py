@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import flax.linen as nn
+import jax.numpy as jnp
 
 
 class LowDimEncoder(nn.Module):
@@ -12,10 +14,11 @@ class LowDimEncoder(nn.Module):
   as DP-T's observation embedding)."""
   width: int
   hidden: Sequence[int] = ()
+  dtype: Any = jnp.float32
 
   @nn.compact
   def __call__(self, obs_BxTxO):
     x = obs_BxTxO
     for i, h in enumerate(self.hidden):
-      x = nn.gelu(nn.Dense(h, name=f"hidden{i}")(x))
-    return nn.Dense(self.width, name="proj")(x)
+      x = nn.gelu(nn.Dense(h, dtype=self.dtype, name=f"hidden{i}")(x))
+    return nn.Dense(self.width, dtype=self.dtype, name="proj")(x)

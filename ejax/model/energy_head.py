@@ -11,6 +11,8 @@ the blocks are plain residual MLPs.
 
 from __future__ import annotations
 
+from typing import Any
+
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
@@ -36,25 +38,28 @@ def modulate(x, shift, scale):
 
 class AdaLNBlock(nn.Module):
   width: int
+  dtype: Any = jnp.float32
 
   @nn.compact
   def __call__(self, x, cond):
-    mod = nn.Dense(3 * self.width, kernel_init=nn.initializers.zeros, name="modulation")(nn.silu(cond))
+    mod = nn.Dense(3 * self.width, kernel_init=nn.initializers.zeros, dtype=self.dtype,
+                   name="modulation")(nn.silu(cond))
     shift, scale, gate = jnp.split(mod, 3, axis=-1)
-    h = modulate(nn.LayerNorm(use_scale=False, use_bias=False, name="ln")(x), shift, scale)
-    h = nn.Dense(self.width, name="fc1")(h)
-    h = nn.Dense(self.width, name="fc2")(nn.silu(h))
+    h = modulate(nn.LayerNorm(use_scale=False, use_bias=False, dtype=self.dtype, name="ln")(x), shift, scale)
+    h = nn.Dense(self.width, dtype=self.dtype, name="fc1")(h)
+    h = nn.Dense(self.width, dtype=self.dtype, name="fc2")(nn.silu(h))
     return x + gate * h
 
 
 class PlainBlock(nn.Module):
   width: int
+  dtype: Any = jnp.float32
 
   @nn.compact
   def __call__(self, x):
-    h = nn.LayerNorm(name="ln")(x)
-    h = nn.Dense(self.width, name="fc1")(h)
-    h = nn.Dense(self.width, name="fc2")(nn.silu(h))
+    h = nn.LayerNorm(dtype=self.dtype, name="ln")(x)
+    h = nn.Dense(self.width, dtype=self.dtype, name="fc1")(h)
+    h = nn.Dense(self.width, dtype=self.dtype, name="fc2")(nn.silu(h))
     return x + h
 
 
@@ -64,26 +69,29 @@ class EnergyHead(nn.Module):
   depth: int = 3
   width: int = 512
   conditioning: str = "adaln"
+  dtype: Any = jnp.float32
 
   @nn.compact
   def __call__(self, z, noise):
     if self.conditioning == "adaln":
-      cond = nn.Dense(self.width, name="noise_embed")(noise)
-      x = nn.Dense(self.width, name="input")(z)
+      cond = nn.Dense(self.width, dtype=self.dtype, name="noise_embed")(noise)
+      x = nn.Dense(self.width, dtype=self.dtype, name="input")(z)
       for i in range(self.depth):
-        x = AdaLNBlock(self.width, name=f"block{i}")(x, cond)
-      mod = nn.Dense(2 * self.width, kernel_init=nn.initializers.zeros, name="final_modulation")(
+        x = AdaLNBlock(self.width, self.dtype, name=f"block{i}")(x, cond)
+      mod = nn.Dense(2 * self.width, kernel_init=nn.initializers.zeros, dtype=self.dtype,
+                   name="final_modulation")(
           nn.silu(cond))
       shift, scale = jnp.split(mod, 2, axis=-1)
-      x = modulate(nn.LayerNorm(use_scale=False, use_bias=False, name="final_ln")(x), shift, scale)
+      x = nn.LayerNorm(use_scale=False, use_bias=False, dtype=self.dtype, name="final_ln")(x)
+      x = modulate(x, shift, scale)
     elif self.conditioning == "concat":
-      x = nn.Dense(self.width, name="input")(jnp.concatenate([z, noise], axis=-1))
+      x = nn.Dense(self.width, dtype=self.dtype, name="input")(jnp.concatenate([z, noise], axis=-1))
       for i in range(self.depth):
-        x = PlainBlock(self.width, name=f"block{i}")(x)
-      x = nn.LayerNorm(use_scale=False, use_bias=False, name="final_ln")(x)
+        x = PlainBlock(self.width, self.dtype, name=f"block{i}")(x)
+      x = nn.LayerNorm(use_scale=False, use_bias=False, dtype=self.dtype, name="final_ln")(x)
     else:
       raise ValueError(f"unknown conditioning {self.conditioning!r}; valid: {CONDITIONINGS}")
-    return nn.Dense(self.action_dim, name="output")(x)
+    return nn.Dense(self.action_dim, dtype=jnp.float32, name="output")(x)  # outputs in float32
 
 
 class RegressionHead(nn.Module):
@@ -91,11 +99,12 @@ class RegressionHead(nn.Module):
   action_dim: int
   depth: int = 3
   width: int = 512
+  dtype: Any = jnp.float32
 
   @nn.compact
   def __call__(self, z):
-    x = nn.Dense(self.width, name="input")(z)
+    x = nn.Dense(self.width, dtype=self.dtype, name="input")(z)
     for i in range(self.depth):
-      x = PlainBlock(self.width, name=f"block{i}")(x)
-    x = nn.LayerNorm(use_scale=False, use_bias=False, name="final_ln")(x)
-    return nn.Dense(self.action_dim, name="output")(x)
+      x = PlainBlock(self.width, self.dtype, name=f"block{i}")(x)
+    x = nn.LayerNorm(use_scale=False, use_bias=False, dtype=self.dtype, name="final_ln")(x)
+    return nn.Dense(self.action_dim, dtype=jnp.float32, name="output")(x)  # outputs in float32

@@ -9,6 +9,7 @@ one transformer pass plus S cheap head passes, all in one graph.
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 import chex
 import flax.linen as nn
@@ -38,22 +39,24 @@ class PolicyNet(nn.Module):
   conditioning: str = "adaln"
   noise_dim: int = 64
   noise_per_step: bool = True  # the paper: one draw per (sample, step); False: one per chunk
+  dtype: Any = jnp.float32     # compute dtype (bfloat16: mixed precision, float32 parameters)
 
   def setup(self):
     if self.head not in HEADS:
       raise ValueError(f"unknown head {self.head!r}; valid: {HEADS}")
-    self.encoder = encoders.LowDimEncoder(self.width, tuple(self.encoder_hidden))
+    self.encoder = encoders.LowDimEncoder(self.width, tuple(self.encoder_hidden), self.dtype)
     init = nn.initializers.normal(0.02)
     self.action_tokens = self.param("action_tokens", init, (self.horizon, self.width))
     self.pos_emb = self.param("pos_emb", init, (self.obs_horizon + self.horizon, self.width))
     self.mask = transformer.attention_mask(self.attention, self.obs_horizon, self.horizon)
     self.backbone = transformer.Transformer(self.depth, self.width, self.num_heads, self.mlp_ratio,
-                                            self.dropout)
+                                            self.dropout, self.dtype)
     if self.head == "energy":
       self.action_head = energy_head.EnergyHead(self.action_dim, self.head_depth, self.head_width,
-                                                self.conditioning)
+                                                self.conditioning, self.dtype)
     else:
-      self.action_head = energy_head.RegressionHead(self.action_dim, self.head_depth, self.head_width)
+      self.action_head = energy_head.RegressionHead(self.action_dim, self.head_depth, self.head_width,
+                                                    self.dtype)
 
   def encode(self, obs_BxTxO, deterministic: bool = True):
     """Observation history -> z (B, H, D), one vector per action token."""
@@ -85,7 +88,7 @@ def build(model_cfg: ml_collections.ConfigDict, action_dim: int, obs_horizon: in
       encoder_hidden=tuple(model_cfg.encoder_hidden), head=model_cfg.head,
       head_depth=model_cfg.head_depth, head_width=model_cfg.head_width,
       conditioning=model_cfg.conditioning, noise_dim=model_cfg.noise_dim,
-      noise_per_step=model_cfg.noise_per_step)
+      noise_per_step=model_cfg.noise_per_step, dtype=jnp.dtype(model_cfg.compute_dtype))
 
 
 def draw_noise(net: PolicyNet, key: jax.Array, num_samples: int, batch: int, dist: str) -> jax.Array:

@@ -10,6 +10,8 @@ Pre-LayerNorm blocks (as DP-T and GPT-2). Which token may attend to which is a c
 
 from __future__ import annotations
 
+from typing import Any
+
 import flax.linen as nn
 import jax.numpy as jnp
 import numpy as np
@@ -36,18 +38,19 @@ class Block(nn.Module):
   num_heads: int
   mlp_ratio: int = 4
   dropout: float = 0.0
+  dtype: Any = jnp.float32  # compute dtype; parameters stay float32
 
   @nn.compact
   def __call__(self, x_BxLxD, mask_LxL, deterministic: bool = True):
-    h = nn.LayerNorm(name="ln_attn")(x_BxLxD)
+    h = nn.LayerNorm(dtype=self.dtype, name="ln_attn")(x_BxLxD)
     h = nn.MultiHeadDotProductAttention(
         num_heads=self.num_heads, qkv_features=self.width, dropout_rate=self.dropout,
-        deterministic=deterministic, name="attn")(h, h, mask=mask_LxL[None, None])
+        deterministic=deterministic, dtype=self.dtype, name="attn")(h, h, mask=mask_LxL[None, None])
     x_BxLxD = x_BxLxD + nn.Dropout(self.dropout)(h, deterministic=deterministic)
-    h = nn.LayerNorm(name="ln_mlp")(x_BxLxD)
-    h = nn.Dense(self.mlp_ratio * self.width, name="fc1")(h)
+    h = nn.LayerNorm(dtype=self.dtype, name="ln_mlp")(x_BxLxD)
+    h = nn.Dense(self.mlp_ratio * self.width, dtype=self.dtype, name="fc1")(h)
     h = nn.gelu(h)
-    h = nn.Dense(self.width, name="fc2")(h)
+    h = nn.Dense(self.width, dtype=self.dtype, name="fc2")(h)
     return x_BxLxD + nn.Dropout(self.dropout)(h, deterministic=deterministic)
 
 
@@ -57,11 +60,12 @@ class Transformer(nn.Module):
   num_heads: int
   mlp_ratio: int = 4
   dropout: float = 0.0
+  dtype: Any = jnp.float32
 
   @nn.compact
   def __call__(self, x_BxLxD, mask_LxL, deterministic: bool = True):
     mask_LxL = jnp.asarray(mask_LxL)
     for i in range(self.depth):
-      x_BxLxD = Block(self.width, self.num_heads, self.mlp_ratio, self.dropout, name=f"block{i}")(
+      x_BxLxD = Block(self.width, self.num_heads, self.mlp_ratio, self.dropout, self.dtype, name=f"block{i}")(
           x_BxLxD, mask_LxL, deterministic)
-    return nn.LayerNorm(name="ln_out")(x_BxLxD)
+    return nn.LayerNorm(dtype=self.dtype, name="ln_out")(x_BxLxD)

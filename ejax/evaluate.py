@@ -1,0 +1,206 @@
+"""Closed-loop evaluation: N episodes in one compiled graph.
+
+``vmap`` over episodes, ``lax.scan`` over re-planning rounds: each round the policy maps the To-step
+observation history of every episode to an H-step chunk (one batched forward pass), the first Ta
+actions (aligned as in Diffusion Policy) are executed with an inner scan of env steps, and the history
+is updated after every step. Done episodes are frozen by the env. Per-episode outputs: max reward
+(Diffusion Policy's score averages these), success (coverage ever > 0.95), final coverage, length,
+non-finite failure.
+
+    python -m ejax.evaluate --ckpt runs/pusht-default [--episodes 1000] [--ckpt RUN2 ...]
+
+Several checkpoints of one architecture are evaluated in one graph (``vmap`` over stacked params).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import pathlib
+import sys
+import time
+from collections.abc import Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ejax import policy as policy_lib
+
+# (params, obs_hist_NxTxO, key) -> (N, Ta, A) actions to execute, env units
+ActFn = Callable[[object, jax.Array, jax.Array], jax.Array]
+
+
+def policy_act_fn(pol: policy_lib.Policy) -> ActFn:
+  def act(params, obs_hist_NxTxO, key):
+    return pol.executed(pol.sample_chunk(params, obs_hist_NxTxO, key)[0])
+  return act
+
+
+def random_act_fn(low: float, high: float, n_action_steps: int, action_dim: int = 2) -> ActFn:
+  """Uniformly random absolute targets: the floor any trained policy must beat."""
+  def act(params, obs_hist_NxTxO, key):
+    del params
+    shape = (obs_hist_NxTxO.shape[0], n_action_steps, action_dim)
+    return jax.random.uniform(key, shape, minval=low, maxval=high)
+  return act
+
+
+def make_rollout(env, act_fn: ActFn, obs_fn: Callable, obs_horizon: int, n_action_steps: int,
+                 max_steps: int, record: int = 0):
+  """Returns ``rollout(params, init_states_Nx5, key) -> (results, trace)``, pure and jittable.
+
+  ``obs_fn(env_obs_batched) -> (N, O)``; ``record`` > 0 keeps every step's ``obs["state"]``, action and
+  reward of the first ``record`` episodes in ``trace`` (for videos and MCAP logs)."""
+  num_rounds = math.ceil(max_steps / n_action_steps)
+  step_v = jax.vmap(env.step)
+
+  def rollout(params, init_states_Nx5, key):
+    state = jax.vmap(env.reset_to)(init_states_Nx5)
+    obs_NxO = obs_fn(state.obs)
+    hist_NxTxO = jnp.repeat(obs_NxO[:, None], obs_horizon, axis=1)  # DP pads history with the first obs
+
+    def env_step(carry, act_Nx2):
+      state, hist = carry
+      state = step_v(state, act_Nx2)
+      hist = jnp.concatenate([hist[:, 1:], obs_fn(state.obs)[:, None]], axis=1)
+      out = {}
+      if record:
+        out = {"state": state.obs["state"][:record], "action": act_Nx2[:record],
+               "reward": state.reward[:record], "done": state.done[:record]}
+      return (state, hist), out
+
+    def plan(carry, round_idx):
+      state, hist = carry
+      act_NxTaxA = act_fn(params, hist, jax.random.fold_in(key, round_idx))
+      carry, out = jax.lax.scan(env_step, (state, hist), jnp.swapaxes(act_NxTaxA, 0, 1))
+      return carry, out
+
+    (state, _), trace = jax.lax.scan(plan, (state, hist_NxTxO), jnp.arange(num_rounds))
+    trace = jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:])[:max_steps], trace)
+    results = {
+        "max_reward": state.metrics["max_reward"],
+        "success": (state.metrics["max_coverage"] > 0.95).astype(jnp.float32),
+        "final_coverage": state.metrics["coverage"],
+        "length": state.info["steps"],
+        "nonfinite": state.metrics["nonfinite"],
+    }
+    if record:
+      trace["initial_state"] = init_states_Nx5[:record]
+    return results, trace
+
+  return rollout
+
+
+def confidence_interval(x: np.ndarray, z: float = 1.96) -> tuple[float, float]:
+  """95% interval of the mean: Wilson's for 0/1 outcomes, the normal approximation otherwise."""
+  x = np.asarray(x, np.float64)
+  n = len(x)
+  m = float(x.mean())
+  if np.isin(x, (0.0, 1.0)).all():
+    centre = (m + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(m * (1 - m) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return centre - half, centre + half
+  half = z * float(x.std(ddof=1)) / math.sqrt(n) if n > 1 else float("nan")
+  return m - half, m + half
+
+
+def summarize(results: dict) -> dict:
+  out = {"episodes": int(len(results["max_reward"]))}
+  for name in ("max_reward", "success", "final_coverage"):
+    lo, hi = confidence_interval(results[name])
+    out[name] = {"mean": float(np.mean(results[name])), "ci95": [lo, hi]}
+  out["mean_length"] = float(np.mean(results["length"]))
+  out["nonfinite"] = int(np.sum(results["nonfinite"] > 0))
+  out["score"] = out["max_reward"]["mean"]  # Diffusion Policy's test/mean_score
+  return out
+
+
+def initial_states(num_episodes: int, seed_start: int = 100000) -> np.ndarray:
+  """Diffusion Policy's test episodes: seeds seed_start, seed_start + 1, ... (host-side RandomState)."""
+  from envs.pusht import seeds
+  return seeds.initial_states(seeds.dp_test_seeds(num_episodes, seed_start)).astype(np.float32)
+
+
+def make_env(cfg):
+  from envs import registry
+  return registry.make(cfg.eval.env, max_steps=cfg.eval.max_steps)
+
+
+def evaluate_params(pol: policy_lib.Policy, env, params_stack, num_episodes: int, key: jax.Array,
+                    max_steps: int, seed_start: int = 100000, record: int = 0):
+  """Evaluate K stacked parameter sets (leading axis K) on the same episodes in one graph.
+
+  Returns (per-checkpoint list of per-episode numpy results, trace of the first checkpoint, timings)."""
+  obs_fn = pol.obs_vector
+  rollout = make_rollout(env, policy_act_fn(pol), obs_fn, pol.obs_horizon, pol.n_action_steps, max_steps,
+                         record)
+  sweep = jax.jit(jax.vmap(rollout, in_axes=(0, None, None)))
+  init = jnp.asarray(initial_states(num_episodes, seed_start))
+  t0 = time.perf_counter()
+  compiled = sweep.lower(params_stack, init, key).compile()
+  t1 = time.perf_counter()
+  results, trace = jax.block_until_ready(compiled(params_stack, init, key))
+  t2 = time.perf_counter()
+  results = jax.device_get(results)
+  k = jax.tree.leaves(params_stack)[0].shape[0]
+  per_ckpt = [{name: np.asarray(v[i]) for name, v in results.items()} for i in range(k)]
+  trace = jax.tree.map(lambda x: np.asarray(x[0]), jax.device_get(trace)) if record else {}
+  return per_ckpt, trace, {"compile_s": t1 - t0, "run_s": t2 - t1}
+
+
+def stack(params_list):
+  return jax.tree.map(lambda *xs: jnp.stack(xs), *params_list)
+
+
+def parse_args(argv):
+  p = argparse.ArgumentParser(prog="python -m ejax.evaluate", description=__doc__.splitlines()[0])
+  p.add_argument("--ckpt", action="append", required=True, help="run directory (repeatable: a sweep)")
+  p.add_argument("--step", type=int, default=None, help="checkpoint step (default: latest)")
+  p.add_argument("--episodes", type=int, default=None, help="episodes (default: the config's eval.num_envs)")
+  p.add_argument("--seed-start", type=int, default=100000)
+  p.add_argument("--seed", type=int, default=0, help="policy noise seed")
+  p.add_argument("--out", default=None, help="write the summary JSON here")
+  return p.parse_args(argv)
+
+
+def main(argv=None) -> int:
+  args = parse_args(argv)
+  loaded = []
+  for ckpt in args.ckpt:
+    try:
+      loaded.append(policy_lib.load(ckpt, args.step))
+    except FileNotFoundError as e:
+      print(f"error: {e}", file=sys.stderr)
+      return 2
+  pol, _, record = loaded[0]
+  import ml_collections
+  cfg = ml_collections.ConfigDict(record["config"])
+  shapes = jax.tree.map(jnp.shape, loaded[0][1])
+  for ckpt, (_, params, _) in zip(args.ckpt, loaded):
+    if jax.tree.map(jnp.shape, params) != shapes:
+      print(f"error: {ckpt} has another architecture than {args.ckpt[0]}; sweep one architecture",
+            file=sys.stderr)
+      return 2
+  env = make_env(cfg)
+  episodes = args.episodes or cfg.eval.num_envs
+  per_ckpt, _, timing = evaluate_params(pol, env, stack([p for _, p, _ in loaded]), episodes,
+                                        jax.random.key(args.seed), cfg.eval.max_steps, args.seed_start)
+  rows = []
+  print(f"{'checkpoint':40s} {'step':>7s} {'score':>7s} {'95% CI':>15s} {'success':>8s} {'95% CI':>15s}")
+  for ckpt, (_, _, rec), res in zip(args.ckpt, loaded, per_ckpt):
+    s = summarize(res)
+    rows.append({"ckpt": ckpt, "step": rec["step"], **s})
+    ms, ss = s["max_reward"], s["success"]
+    print(f"{ckpt:40s} {rec['step']:7d} {ms['mean']:7.3f} [{ms['ci95'][0]:.3f}, {ms['ci95'][1]:.3f}] "
+          f"{ss['mean']:8.3f} [{ss['ci95'][0]:.3f}, {ss['ci95'][1]:.3f}]")
+  print(f"{len(rows)} checkpoint(s) x {episodes} episodes: compile {timing['compile_s']:.1f} s, "
+        f"run {timing['run_s']:.2f} s")
+  if args.out:
+    pathlib.Path(args.out).write_text(json.dumps({"rows": rows, "timing": timing}, indent=2))
+  return 0
+
+
+if __name__ == "__main__":
+  sys.exit(main())

@@ -1,0 +1,71 @@
+"""A trained model as a policy in env units: observation selection, normalisation, chunk alignment.
+
+``Policy.sample_chunk(params, obs_hist_BxTxO, key)`` maps an observation history in env units (the
+features named by the data config, e.g. PushT's 9 keypoints + agent position, px) to an H-step action
+chunk in env units. Alignment as in Diffusion Policy: the chunk starts at the first of the To
+observation steps, so the actions to execute now are indices To - 1 ... To - 2 + Ta.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import pathlib
+
+import jax
+import jax.numpy as jnp
+import ml_collections
+import orbax.checkpoint as ocp
+
+from ejax import checkpoint
+from ejax.data import normalize, obs_spec
+from ejax.model import policy_net
+
+
+@dataclasses.dataclass(frozen=True)
+class Policy:
+  net: policy_net.PolicyNet
+  obs_keys: tuple[str, ...]
+  stats: dict           # {"obs": {...}, "action": {...}} as jnp arrays
+  noise_dist: str
+  obs_horizon: int
+  horizon: int
+  n_action_steps: int
+  noise_scale: float = 1.0
+
+  def obs_vector(self, env_obs: dict, batch_ndim: int = 1) -> jax.Array:
+    """Env observation dict (leading batch axes) -> (..., O) features in env units."""
+    return obs_spec.select(env_obs, self.obs_keys, batch_ndim=batch_ndim)
+
+  def sample_chunk(self, params, obs_hist_BxTxO: jax.Array, key: jax.Array, num_samples: int = 1
+                   ) -> jax.Array:
+    """(B, To, O) env units -> (num_samples, B, H, A) env units; one transformer pass."""
+    obs_n = normalize.normalize(obs_hist_BxTxO, self.stats["obs"])
+    noise = policy_net.draw_noise(self.net, key, num_samples, obs_n.shape[0], self.noise_dist)
+    act_n = self.net.apply({"params": params}, obs_n, self.noise_scale * noise)
+    return normalize.unnormalize(act_n, self.stats["action"])
+
+  def executed(self, chunk_BxHxA: jax.Array) -> jax.Array:
+    """The Ta actions to run now: (B, Ta, A)."""
+    start = self.obs_horizon - 1
+    return chunk_BxHxA[:, start:start + self.n_action_steps]
+
+
+def from_config(cfg: ml_collections.ConfigDict, stats: dict, action_dim: int) -> Policy:
+  net = policy_net.build(cfg.model, action_dim, cfg.data.obs_horizon, cfg.data.horizon)
+  stats = jax.tree.map(jnp.asarray, stats)
+  return Policy(net, tuple(cfg.data.obs_keys), stats, cfg.model.noise_dist, cfg.data.obs_horizon,
+                cfg.data.horizon, cfg.data.n_action_steps)
+
+
+def load(workdir: str | pathlib.Path, step: int | None = None, use_ema: bool | None = None
+         ) -> tuple[Policy, dict, dict]:
+  """Rebuild (policy, params, record) from a run directory's checkpoint alone."""
+  step, record = checkpoint.restore_record(workdir, step)
+  cfg = ml_collections.ConfigDict(record["config"])
+  pol = from_config(cfg, normalize.from_json(record["stats"]), record["action_dim"])
+  mgr = checkpoint.manager(workdir)
+  raw = mgr.restore(step, args=ocp.args.Composite(state=ocp.args.StandardRestore()))["state"]
+  use_ema = cfg.ema.enabled if use_ema is None else use_ema
+  params = raw["ema_params"] if use_ema else raw["params"]
+  record = dict(record, step=step)
+  return pol, params, record

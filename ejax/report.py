@@ -1,0 +1,97 @@
+"""The run summary: ``report.json`` (machine-readable), ``report.md`` (for people) and
+``learning_curve.png`` (loss and evaluation score against epoch), all in the run directory."""
+
+from __future__ import annotations
+
+import json
+import os
+import pathlib
+import platform
+import subprocess
+
+import jax
+
+from ejax import metrics_log
+
+
+def git_commit(repo: pathlib.Path | None = None) -> str:
+  """Short hash (+ "-dirty"); EJAX_COMMIT overrides it where the tree travels without .git (GPU calls)."""
+  if os.environ.get("EJAX_COMMIT"):
+    return os.environ["EJAX_COMMIT"]
+  repo = repo or pathlib.Path(__file__).resolve().parents[1]
+  try:
+    out = subprocess.run(["git", "-C", str(repo), "rev-parse", "--short", "HEAD"], capture_output=True,
+                         text=True, timeout=10)
+    dirty = subprocess.run(["git", "-C", str(repo), "status", "--porcelain", "--untracked-files=no"],
+                           capture_output=True, text=True, timeout=10).stdout.strip()
+    return out.stdout.strip() + ("-dirty" if dirty else "") if out.returncode == 0 else "unknown"
+  except (OSError, subprocess.SubprocessError):
+    return "unknown"
+
+
+def device_name() -> str:
+  d = jax.devices()[0]
+  return f"{d.platform}:{getattr(d, 'device_kind', d.platform)} x{jax.device_count()}"
+
+
+def plot_learning_curve(workdir: pathlib.Path, steps_per_epoch: int) -> pathlib.Path:
+  import matplotlib
+  matplotlib.use("Agg")
+  import matplotlib.pyplot as plt
+
+  rows = metrics_log.read_jsonl(workdir / "metrics.jsonl")
+  train = [(r["step"] / steps_per_epoch, r["train/loss"]) for r in rows if "train/loss" in r]
+  val = [(r["step"] / steps_per_epoch, r["val/loss"]) for r in rows if "val/loss" in r]
+  score = [(r["step"] / steps_per_epoch, r["eval/score"]) for r in rows if "eval/score" in r]
+  fig, ax = plt.subplots(figsize=(7, 4))
+  if train:
+    ax.plot(*zip(*train), label="train loss", lw=1)
+  if val:
+    ax.plot(*zip(*val), label="val loss", lw=1)
+  ax.set_xlabel("epoch")
+  ax.set_ylabel("loss")
+  if score:
+    ax2 = ax.twinx()
+    ax2.plot(*zip(*score), "o-", color="C3", label="eval score")
+    ax2.set_ylabel("score (mean max reward)")
+    ax2.set_ylim(0, 1)
+    ax2.legend(loc="lower right")
+  ax.legend(loc="upper right")
+  ax.set_title(workdir.name)
+  fig.tight_layout()
+  path = workdir / "learning_curve.png"
+  fig.savefig(path, dpi=100)
+  plt.close(fig)
+  return path
+
+
+def write(workdir: pathlib.Path, summary: dict) -> None:
+  summary = dict(summary, commit=git_commit(), device=device_name(), python=platform.python_version(),
+                 jax=jax.__version__)
+  (workdir / "report.json").write_text(json.dumps(summary, indent=2))
+  lines = [f"# {summary.get('exp', workdir.name)}", "",
+           f"commit `{summary['commit']}`, device `{summary['device']}`, jax {summary['jax']}", "",
+           f"command: `{summary.get('command', '')}`", "", "| figure | value |", "|---|---|"]
+  for key, value in _rows(summary):
+    lines.append(f"| {key} | {value} |")
+  lines += ["", "![learning curve](learning_curve.png)", ""]
+  (workdir / "report.md").write_text("\n".join(lines))
+
+
+def _rows(summary: dict):
+  final = summary.get("final_eval") or {}
+  if final:
+    ms, ss = final["max_reward"], final["success"]
+    yield "final score (mean max reward)", (f"{ms['mean']:.3f} "
+                                            f"(95% CI {ms['ci95'][0]:.3f}-{ms['ci95'][1]:.3f})")
+    yield "final success rate", f"{ss['mean']:.3f} (95% CI {ss['ci95'][0]:.3f}-{ss['ci95'][1]:.3f})"
+    yield "final episodes", final["episodes"]
+    yield "non-finite episodes", final["nonfinite"]
+  if summary.get("protocol_score") is not None:
+    best_k = summary.get("best_k", 3)
+    yield f"best-{best_k} average score (periodic evals)", f"{summary['protocol_score']:.3f}"
+  for key in ("train_steps", "epochs", "batch_size", "params", "train_seconds", "train_steps_per_s",
+              "eval_seconds", "eval_compile_seconds"):
+    if key in summary:
+      v = summary[key]
+      yield key.replace("_", " "), f"{v:.2f}" if isinstance(v, float) else v

@@ -1,0 +1,69 @@
+"""Evaluation inside a training run: periodic closed-loop scores, best-k checkpoints, the final number.
+
+One rollout function is compiled per episode count and reused by every evaluation of the run. The
+protocol number is the mean score of the best ``best_k`` periodic evaluations (the paper's "average of
+the best 3 checkpoints"); it is optimistic (selected on the same episodes), so the report also gives
+the final EMA weights' score on ``final_episodes`` fresh-seed episodes, which is the honest figure.
+"""
+
+from __future__ import annotations
+
+import pathlib
+import time
+
+import jax
+import jax.numpy as jnp
+import orbax.checkpoint as ocp
+
+from ejax import evaluate, policy
+
+
+class RunEvaluator:
+  def __init__(self, cfg, stats: dict, action_dim: int, workdir: pathlib.Path):
+    self.cfg = cfg
+    self.policy = policy.from_config(cfg, stats, action_dim)
+    self.env = evaluate.make_env(cfg)
+    self.key = jax.random.key(cfg.eval.seed)
+    self._compiled: dict[tuple[int, int], object] = {}
+    self.compile_seconds: dict[tuple[int, int], float] = {}
+    self.history: list[dict] = []  # {"step", "score", "success", ...} per periodic evaluation
+    options = ocp.CheckpointManagerOptions(max_to_keep=cfg.eval.best_k, create=True,
+                                           best_fn=lambda m: m["score"], best_mode="max",
+                                           enable_async_checkpointing=False)
+    self.best = ocp.CheckpointManager(workdir.resolve() / "best", options=options)
+
+  def _executable(self, params, init_Nx5, record: int):
+    """The rollout compiled for this episode count (once per run); records its compile time."""
+    cache_key = (int(init_Nx5.shape[0]), record)
+    if cache_key not in self._compiled:
+      fn = evaluate.make_rollout(self.env, evaluate.policy_act_fn(self.policy), self.policy.obs_vector,
+                                 self.policy.obs_horizon, self.policy.n_action_steps, self.cfg.eval.max_steps,
+                                 record)
+      t0 = time.perf_counter()
+      self._compiled[cache_key] = jax.jit(fn).lower(params, init_Nx5, self.key).compile()
+      self.compile_seconds[cache_key] = time.perf_counter() - t0
+    return self._compiled[cache_key]
+
+  def run(self, params, num_episodes: int, seed_start: int, record: int = 0):
+    """-> (summary, per-episode results, trace, seconds after compile)."""
+    init = jnp.asarray(evaluate.initial_states(num_episodes, seed_start))
+    fn = self._executable(params, init, record)
+    t0 = time.perf_counter()
+    results, trace = jax.block_until_ready(fn(params, init, self.key))
+    seconds = time.perf_counter() - t0
+    results = jax.device_get(results)
+    return evaluate.summarize(results), results, jax.device_get(trace), seconds
+
+  def periodic(self, params, step: int, epoch: float) -> dict:
+    summary, _, _, seconds = self.run(params, self.cfg.eval.num_envs, self.cfg.eval.seed_start)
+    row = {"step": step, "epoch": epoch, "score": summary["score"], "success": summary["success"]["mean"],
+           "seconds": seconds}
+    self.history.append(row)
+    self.best.save(step, args=ocp.args.StandardSave(params), metrics={"score": summary["score"]}, force=True)
+    self.best.wait_until_finished()
+    return summary
+
+  def protocol_score(self) -> float | None:
+    """Mean score of the best ``best_k`` periodic evaluations (None before any)."""
+    scores = sorted((r["score"] for r in self.history), reverse=True)[: self.cfg.eval.best_k]
+    return sum(scores) / len(scores) if scores else None

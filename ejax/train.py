@@ -268,7 +268,7 @@ def finish(tr: Trainer, state: TrainState, workdir: pathlib.Path, evaluator, log
                    protocol_score=evaluator.protocol_score(), best_k=cfg.eval.best_k,
                    eval_history=evaluator.history)
     if cfg.eval.record_episodes:
-      record.write_videos(trace, workdir / "videos", render.frame)
+      record.write_videos(trace, workdir / "videos", lambda s: render.render(s, 256))
       record.write_mcap(trace, workdir / "episodes.mcap")
     if progress:
       ms = final["max_reward"]

@@ -1,0 +1,71 @@
+"""Closed-loop evaluation throughput: PushT episodes x 300 steps with the policy in the loop, one graph.
+
+    python benchmarks/eval_throughput.py [--episodes 1000 10000] [--set KEY=VALUE] [--out FILE]
+
+The same rollout as ``ejax.evaluate`` (re-plan every 8 steps, To = 2, H = 16), with random policy weights
+(the cost does not depend on them) and the DP test seeds. Reports compile time and wall time after
+compile (median of ``--repeats``), episodes/s and env steps/s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ejax import config, evaluate, policy, report
+from ejax.model import policy_net
+
+
+def main(argv=None) -> int:
+  p = argparse.ArgumentParser()
+  p.add_argument("--exp", default="pusht")
+  p.add_argument("--set", dest="overrides", action="append", default=[])
+  p.add_argument("--episodes", type=int, nargs="+", default=[1000, 10000])
+  p.add_argument("--repeats", type=int, default=3)
+  p.add_argument("--out", default=None)
+  args = p.parse_args(argv)
+  cfg = config.apply_overrides(config.load(args.exp), args.overrides)
+  obs_dim, action_dim = 20, 2
+  # Stats that map the 512 px workspace to [-1, 1]: any fixed stats cost the same.
+  lin = {"scale": np.full(obs_dim, 2 / 512, np.float32), "offset": np.full(obs_dim, -1, np.float32)}
+  stats = {"obs": lin, "action": {k: v[:action_dim] for k, v in lin.items()}}
+  pol = policy.from_config(cfg, stats, action_dim)
+  params = policy_net.init_params(pol.net, jax.random.key(0), obs_dim)
+  env = evaluate.make_env(cfg)
+  rollout = evaluate.make_rollout(env, evaluate.policy_act_fn(pol), pol.obs_vector, pol.obs_horizon,
+                                  pol.n_action_steps, cfg.eval.max_steps)
+  rows = []
+  for n in args.episodes:
+    init = jnp.asarray(evaluate.initial_states(n, cfg.eval.seed_start))
+    t0 = time.perf_counter()
+    fn = jax.jit(rollout).lower(params, init, jax.random.key(1)).compile()
+    compile_s = time.perf_counter() - t0
+    times = []
+    for r in range(args.repeats):
+      t0 = time.perf_counter()
+      results, _ = jax.block_until_ready(fn(params, init, jax.random.key(r)))
+      times.append(time.perf_counter() - t0)
+    wall = float(np.median(times))
+    steps = n * cfg.eval.max_steps
+    rows.append({"episodes": n, "max_steps": cfg.eval.max_steps, "compile_s": compile_s, "wall_s": wall,
+                 "episodes_per_s": n / wall, "env_steps_per_s": steps / wall,
+                 "compute_dtype": cfg.model.compute_dtype,
+                 "nonfinite": int(np.sum(np.asarray(results["nonfinite"]) > 0))})
+    print(f"{n} episodes x {cfg.eval.max_steps} steps: compile {compile_s:.1f} s, run {wall:.2f} s "
+          f"({n / wall:.0f} episodes/s, {steps / wall / 1e6:.2f} M env steps/s)", flush=True)
+  out = {"rows": rows, "device": report.device_name(), "commit": report.git_commit(),
+         "command": "python benchmarks/eval_throughput.py " + " ".join(sys.argv[1:])}
+  if args.out:
+    with open(args.out, "w") as f:
+      json.dump(out, f, indent=2)
+  return 0
+
+
+if __name__ == "__main__":
+  sys.exit(main())

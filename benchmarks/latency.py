@@ -1,0 +1,71 @@
+"""Policy latency: one call at batch 1 (observation history -> 16-action chunk, i.e. 8 executable actions).
+
+    python benchmarks/latency.py [--exp pusht] [--calls 1000] [--dtypes float32 bfloat16] [--out FILE]
+
+Median and p99 over ``calls`` device-synchronised calls after warm-up, per head and compute dtype, with the
+parameter count. Random weights: latency does not depend on their values.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+import jax
+import numpy as np
+
+from ejax import config, report
+from ejax.model import policy_net
+
+
+def measure(cfg, obs_dim: int, action_dim: int, calls: int) -> dict:
+  net = policy_net.build(cfg.model, action_dim, cfg.data.obs_horizon, cfg.data.horizon)
+  params = policy_net.init_params(net, jax.random.key(0), obs_dim)
+  sample = jax.jit(policy_net.make_sampler(net, cfg.model.noise_dist), static_argnums=3)
+  obs = jax.random.normal(jax.random.key(1), (1, cfg.data.obs_horizon, obs_dim))
+  keys = jax.random.split(jax.random.key(2), calls)
+  for i in range(50):
+    jax.block_until_ready(sample(params, obs, keys[i], 1))
+  times = np.empty(calls)
+  for i in range(calls):
+    t0 = time.perf_counter()
+    jax.block_until_ready(sample(params, obs, keys[i], 1))
+    times[i] = time.perf_counter() - t0
+  return {"head": cfg.model.head, "compute_dtype": cfg.model.compute_dtype,
+          "params": policy_net.count_params(params), "calls": calls,
+          "median_ms": float(np.median(times) * 1e3), "p99_ms": float(np.quantile(times, 0.99) * 1e3),
+          "chunk": [cfg.data.horizon, action_dim], "executable_actions": cfg.data.n_action_steps}
+
+
+def main(argv=None) -> int:
+  p = argparse.ArgumentParser()
+  p.add_argument("--exp", default="pusht")
+  p.add_argument("--set", dest="overrides", action="append", default=[])
+  p.add_argument("--heads", nargs="+", default=["energy", "mse"])
+  p.add_argument("--dtypes", nargs="+", default=["float32", "bfloat16"])
+  p.add_argument("--obs-dim", type=int, default=20)
+  p.add_argument("--action-dim", type=int, default=2)
+  p.add_argument("--calls", type=int, default=1000)
+  p.add_argument("--out", default=None)
+  args = p.parse_args(argv)
+  rows = []
+  for head in args.heads:
+    for dtype in args.dtypes:
+      cfg = config.apply_overrides(config.load(args.exp),
+                                   args.overrides + [f"model.head={head}", f"model.compute_dtype={dtype}"])
+      rows.append(measure(cfg, args.obs_dim, args.action_dim, args.calls))
+      r = rows[-1]
+      print(f"{head:7s} {dtype:9s} {r['params'] / 1e6:6.2f} M params: median {r['median_ms']:.3f} ms, "
+            f"p99 {r['p99_ms']:.3f} ms", flush=True)
+  out = {"rows": rows, "device": report.device_name(), "commit": report.git_commit(), "batch": 1,
+         "command": "python benchmarks/latency.py " + " ".join(sys.argv[1:])}
+  if args.out:
+    with open(args.out, "w") as f:
+      json.dump(out, f, indent=2)
+  return 0
+
+
+if __name__ == "__main__":
+  sys.exit(main())

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import pathlib
+
 import ml_collections
 import numpy as np
 
 from ejax import toy_data
-from ejax.data import normalize, windows
+from ejax.data import errors, normalize, windows
 
 
 def build(data_cfg: ml_collections.ConfigDict, seed: int = 0):
@@ -14,6 +16,9 @@ def build(data_cfg: ml_collections.ConfigDict, seed: int = 0):
   the training split; ``stats`` is what the checkpoint stores to map back to env units."""
   if data_cfg.format == "synthetic_bimodal":
     return _bimodal(data_cfg, seed)
+  if not pathlib.Path(data_cfg.path).exists():
+    from ejax.data import download  # says where it looked and how to fetch the data
+    raise errors.DataError(data_cfg.path, download.missing_data_message(data_cfg.path))
   from ejax.data import lowdim  # the real-data readers (zarr, Robomimic HDF5)
   return lowdim.build(data_cfg)
 

@@ -27,7 +27,7 @@ import optax
 import tqdm
 
 from ejax import checkpoint, config, datasets, losses, metrics_log, optim, report, train_eval
-from ejax.data import normalize, windows
+from ejax.data import errors, normalize, windows
 from ejax.model import policy_net
 
 # Fields that may change between a run and its resumption.
@@ -90,6 +90,11 @@ def init_state(tr: Trainer, key: jax.Array) -> TrainState:
 
 def loss_fn(net: policy_net.PolicyNet, cfg, params, batch: dict, key: jax.Array):
   key_noise, key_drop = jax.random.split(key)
+  if cfg.model.head == "diffusion":
+    # no sample_mse: a sample would cost the whole denoising chain in every step
+    loss = policy_net.diffusion_loss(net, params, batch["obs"], batch["action"], key_noise,
+                                     deterministic=cfg.model.dropout == 0, rngs={"dropout": key_drop})
+    return loss, {"eps_mse": loss}
   num = cfg.loss.num_samples if cfg.model.head == "energy" else 1
   noise = policy_net.draw_noise(net, key_noise, num, batch["obs"].shape[0], cfg.model.noise_dist)
   samples_MxBxHxA = net.apply({"params": params}, batch["obs"], noise, deterministic=cfg.model.dropout == 0,
@@ -295,7 +300,7 @@ def main(argv=None) -> int:
   try:
     cfg = config.apply_overrides(config.load(args.exp), args.overrides)
     train(cfg, args.workdir, args.resume, progress=not args.no_progress)
-  except (config.ConfigError, FileNotFoundError) as e:
+  except (config.ConfigError, FileNotFoundError, errors.DataError) as e:
     print(f"error: {e}", file=sys.stderr)
     return 2
   return 0

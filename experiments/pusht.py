@@ -2,6 +2,8 @@
 
 Data: Diffusion Policy's 206 human demonstrations, first 90 episodes for training as DP does.
 
+    python -m ejax.data.download pusht      # DP's pusht.zip into ~/.cache/ejax/data, if not beside the repo
+
     python -m ejax.train --exp pusht
     python -m ejax.train --exp pusht:smoke          # seconds on a CPU; what the tests run
 
@@ -20,13 +22,24 @@ from experiments import _base
 VARIANTS = ("default", "smoke")
 
 _REPO = pathlib.Path(__file__).resolve().parents[1]
-_DEFAULT_ZARR = _REPO.parent / "shared" / "data" / "pusht" / "pusht_cchi_v7_replay.zarr"
+_SHARED_ZARR = _REPO.parent / "shared" / "data" / "pusht" / "pusht_cchi_v7_replay.zarr"
+
+
+def default_zarr() -> str:
+  """EJAX_PUSHT_ZARR, else the shared copy beside the repo, else where ``python -m ejax.data.download pusht``
+  puts it (the trainer's error message offers that command when none exists)."""
+  if os.environ.get("EJAX_PUSHT_ZARR"):
+    return os.environ["EJAX_PUSHT_ZARR"]
+  if _SHARED_ZARR.exists():
+    return str(_SHARED_ZARR)
+  from ejax.data import download
+  return str(download.store_path("pusht"))
 
 
 def get_config(variant: str = "default") -> ml_collections.ConfigDict:
   cfg = _base.base_config()
   cfg.data.format = "zarr"
-  cfg.data.path = os.environ.get("EJAX_PUSHT_ZARR", str(_DEFAULT_ZARR))
+  cfg.data.path = default_zarr()
   cfg.data.obs_keys = ("keypoint", "state[0:2]")
   cfg.data.action_key = "action"
   cfg.data.max_train_episodes = 90

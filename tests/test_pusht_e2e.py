@@ -1,0 +1,90 @@
+"""PushT end to end on CPU: train on the real demonstrations, evaluate through the same compiled rollout,
+beat random actions, and leave a readable run directory (report, plot, videos, MCAP)."""
+
+import json
+
+import cv2
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+
+from ejax import config, evaluate, train, train_eval
+
+EPISODES, MAX_STEPS = 128, 200
+
+
+@pytest.fixture(scope="module")
+def trained(pusht_zarr, tmp_path_factory):
+  workdir = tmp_path_factory.mktemp("pusht_e2e")
+  cfg = config.apply_overrides(config.load("pusht:smoke"), [
+      f"data.path={pusht_zarr}", "data.max_train_episodes=20", "train.num_steps=600", "train.batch_size=128",
+      "train.ckpt_every=600", "train.log_every=300", "train.val_every=300", "optim.lr=1e-3",
+      "model.width=64", "model.depth=2", "model.head_width=128", "model.head_depth=2",
+      f"eval.num_envs={EPISODES}", f"eval.max_steps={MAX_STEPS}", "eval.record_episodes=2"])
+  tr, state = train.train(cfg, workdir, progress=False)
+  return cfg, tr, state, workdir
+
+
+@pytest.mark.slow
+def test_trained_policy_beats_random_actions(trained):
+  cfg, tr, _, workdir = trained
+  report = json.loads((workdir / "report.json").read_text())
+  final = report["final_eval"]
+  assert final["episodes"] == EPISODES and final["nonfinite"] == 0
+  env = evaluate.make_env(cfg)
+  obs_fn = train_eval.RunEvaluator(cfg, tr.stats, 2, workdir / "tmp").policy.obs_vector
+  rollout = evaluate.make_rollout(env, evaluate.random_act_fn(0.0, 512.0, cfg.data.n_action_steps), obs_fn,
+                                  cfg.data.obs_horizon, cfg.data.n_action_steps, MAX_STEPS)
+  init = jnp.asarray(evaluate.initial_states(EPISODES, cfg.eval.seed_start))
+  random_results, _ = jax.jit(rollout)(None, init, jax.random.key(0))
+  random_score = evaluate.summarize(jax.device_get(random_results))["score"]
+  assert final["score"] > random_score + 0.02, (final["score"], random_score)
+
+
+@pytest.mark.slow
+def test_run_directory_holds_report_plot_videos_and_mcap(trained):
+  _, _, _, workdir = trained
+  report = json.loads((workdir / "report.json").read_text())
+  assert "final score" in (workdir / "report.md").read_text()
+  assert cv2.imread(str(workdir / "learning_curve.png")) is not None
+  for k in range(2):
+    video = cv2.VideoCapture(str(workdir / "videos" / f"episode_{k}.mp4"))
+    frames = int(video.get(cv2.CAP_PROP_FRAME_COUNT))
+    ok, frame = video.read()
+    assert ok and frame.shape == (256, 256, 3)
+    assert 2 <= frames <= MAX_STEPS + 1
+  with open(workdir / "episodes.mcap", "rb") as f:
+    reader = make_reader(f)
+    topics = {}
+    for _, channel, message in reader.iter_messages():
+      msg = json.loads(message.data)
+      topics.setdefault(channel.topic, []).append(msg)
+  assert set(topics) == {"/episode_0", "/episode_1"}
+  for msgs in topics.values():
+    assert [m["step"] for m in msgs] == list(range(len(msgs)))
+    assert len(msgs[0]["state"]) == 5 and len(msgs[0]["action"]) == 2
+  assert report["params"] > 0 and report["train_steps"] == 600
+
+
+@pytest.mark.slow
+def test_evaluation_is_reproducible_and_episodes_differ(trained):
+  cfg, tr, state, workdir = trained
+  ev = train_eval.RunEvaluator(cfg, tr.stats, 2, workdir / "again")
+  params = train.eval_params(cfg, state)
+  _, a, _, _ = ev.run(params, 16, cfg.eval.seed_start)
+  _, b, _, _ = ev.run(params, 16, cfg.eval.seed_start)
+  for name in a:
+    np.testing.assert_array_equal(a[name], b[name])
+  init = evaluate.initial_states(16, cfg.eval.seed_start)
+  assert len(np.unique(init, axis=0)) == 16
+  assert len(np.unique(a["final_coverage"])) > 8  # distinct final block poses
+
+
+def test_missing_dataset_explains_how_to_get_it(tmp_path, capsys):
+  missing = tmp_path / "nowhere.zarr"
+  argv = ["--exp", "pusht:smoke", "--set", f"data.path={missing}", "--workdir", str(tmp_path)]
+  assert train.main(argv) == 2
+  err = capsys.readouterr().err
+  assert str(missing) in err and "python -m ejax.data.download pusht" in err

@@ -38,10 +38,9 @@ class Policy:
 
   def sample_chunk(self, params, obs_hist_BxTxO: jax.Array, key: jax.Array, num_samples: int = 1
                    ) -> jax.Array:
-    """(B, To, O) env units -> (num_samples, B, H, A) env units; one transformer pass."""
+    """(B, To, O) env units -> (num_samples, B, H, A) env units; one transformer pass (any head)."""
     obs_n = normalize.normalize(obs_hist_BxTxO, self.stats["obs"])
-    noise = policy_net.draw_noise(self.net, key, num_samples, obs_n.shape[0], self.noise_dist)
-    act_n = self.net.apply({"params": params}, obs_n, self.noise_scale * noise)
+    act_n = policy_net.sample(self.net, params, obs_n, key, num_samples, self.noise_dist, self.noise_scale)
     return normalize.unnormalize(act_n, self.stats["action"])
 
   def executed(self, chunk_BxHxA: jax.Array) -> jax.Array:

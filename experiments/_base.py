@@ -30,7 +30,7 @@ def base_config() -> ml_collections.ConfigDict:
   cfg.model.dropout = 0.0
   cfg.model.attention = "full"        # full | causal | prefix
   cfg.model.encoder_hidden = ()
-  cfg.model.head = "energy"           # energy | mse
+  cfg.model.head = "energy"           # energy | mse | diffusion
   cfg.model.head_depth = 3
   cfg.model.head_width = 512
   cfg.model.conditioning = "adaln"    # adaln | concat
@@ -38,6 +38,9 @@ def base_config() -> ml_collections.ConfigDict:
   cfg.model.noise_dist = "uniform_half"  # uniform_half | uniform_one | normal
   cfg.model.noise_per_step = True     # False: one noise draw shared by the whole chunk
   cfg.model.compute_dtype = "float32"  # bfloat16: mixed precision (parameters stay float32)
+  cfg.model.diffusion_steps = 100     # diffusion head: DDPM training timesteps (DP's PushT configs)
+  cfg.model.inference = "ddim"        # diffusion head sampler: ddim | ddpm
+  cfg.model.inference_steps = 10      # diffusion head: denoising steps at inference (ddpm: 100 as DP)
 
   cfg.loss = ml_collections.ConfigDict()
   cfg.loss.alpha = 1.0

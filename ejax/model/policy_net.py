@@ -4,6 +4,10 @@ tokens = [encoder(obs_1..To) ; action_token_1..H] + position embeddings -> trans
 (the outputs at the action tokens) -> head. The transformer runs once per observation; the energy
 head turns each (z_t, noise) pair into one action sample, so S samples of a whole H-step chunk cost
 one transformer pass plus S cheap head passes, all in one graph.
+
+Heads: ``energy`` (the paper), ``mse`` (deterministic regression) and ``diffusion`` (the Diffusion
+Policy baseline: a per-step epsilon denoiser on z_t, K denoising steps of the head after one transformer
+pass; ``ejax.model.diffusion_head``). ``sample`` draws chunks from any of them.
 """
 
 from __future__ import annotations
@@ -17,9 +21,9 @@ import jax
 import jax.numpy as jnp
 import ml_collections
 
-from ejax.model import encoders, energy_head, transformer
+from ejax.model import diffusion_head, encoders, energy_head, transformer
 
-HEADS = ("energy", "mse")
+HEADS = ("energy", "mse", "diffusion")
 
 
 class PolicyNet(nn.Module):
@@ -40,10 +44,15 @@ class PolicyNet(nn.Module):
   noise_dim: int = 64
   noise_per_step: bool = True  # the paper: one draw per (sample, step); False: one per chunk
   dtype: Any = jnp.float32     # compute dtype (bfloat16: mixed precision, float32 parameters)
+  diffusion_steps: int = 100   # T, DDPM training timesteps (diffusion head)
+  inference: str = "ddim"      # ddim | ddpm (diffusion head sampler)
+  inference_steps: int = 10    # K denoising steps at inference (diffusion head)
 
   def setup(self):
     if self.head not in HEADS:
       raise ValueError(f"unknown head {self.head!r}; valid: {HEADS}")
+    if self.head == "diffusion" and self.inference not in diffusion_head.INFERENCE:
+      raise ValueError(f"unknown diffusion inference {self.inference!r}; valid: {diffusion_head.INFERENCE}")
     self.encoder = encoders.LowDimEncoder(self.width, tuple(self.encoder_hidden), self.dtype)
     init = nn.initializers.normal(0.02)
     self.action_tokens = self.param("action_tokens", init, (self.horizon, self.width))
@@ -54,6 +63,9 @@ class PolicyNet(nn.Module):
     if self.head == "energy":
       self.action_head = energy_head.EnergyHead(self.action_dim, self.head_depth, self.head_width,
                                                 self.conditioning, self.dtype)
+    elif self.head == "diffusion":
+      self.action_head = diffusion_head.DiffusionHead(self.action_dim, self.head_depth, self.head_width,
+                                                      self.dtype)
     else:
       self.action_head = energy_head.RegressionHead(self.action_dim, self.head_depth, self.head_width,
                                                     self.dtype)
@@ -69,15 +81,29 @@ class PolicyNet(nn.Module):
     x_BxLxD = self.backbone(x_BxLxD, self.mask, deterministic)
     return x_BxLxD[:, self.obs_horizon:]
 
-  def decode(self, z_BxHxD, noise_SxBxHxN):
-    """z and S noise draws -> (S, B, H, A). The MSE head ignores the noise (all S samples equal)."""
+  def decode(self, z_BxHxD, noise_SxBxHxN, timestep=None):
+    """z and S noise draws -> (S, B, H, A). The MSE head ignores the noise (all S samples equal).
+
+    Diffusion head: one denoiser evaluation, ``noise_SxBxHxN`` is the noisy chunk x_t (N = A) at
+    ``timestep`` (broadcastable to (S, B, H)) and the result is the predicted noise; ``sample`` runs the
+    sampler."""
     if self.head == "energy":
       return self.action_head(z_BxHxD[None], noise_SxBxHxN)
+    if self.head == "diffusion":
+      if timestep is None:
+        raise ValueError("the diffusion head needs a timestep")
+      return self.action_head(z_BxHxD[None], noise_SxBxHxN, timestep)
     act_BxHxA = self.action_head(z_BxHxD)
     return jnp.broadcast_to(act_BxHxA, noise_SxBxHxN.shape[:-1] + (self.action_dim,))
 
-  def __call__(self, obs_BxTxO, noise_SxBxHxN, deterministic: bool = True):
-    return self.decode(self.encode(obs_BxTxO, deterministic), noise_SxBxHxN)
+  def denoise_context(self, z_BxHxD):
+    return self.action_head.context(z_BxHxD)
+
+  def denoise(self, ctx, x_noisy, timestep):
+    return self.action_head.denoise(ctx, x_noisy, timestep)
+
+  def __call__(self, obs_BxTxO, noise_SxBxHxN, deterministic: bool = True, timestep=None):
+    return self.decode(self.encode(obs_BxTxO, deterministic), noise_SxBxHxN, timestep)
 
 
 def build(model_cfg: ml_collections.ConfigDict, action_dim: int, obs_horizon: int, horizon: int) -> PolicyNet:
@@ -88,7 +114,10 @@ def build(model_cfg: ml_collections.ConfigDict, action_dim: int, obs_horizon: in
       encoder_hidden=tuple(model_cfg.encoder_hidden), head=model_cfg.head,
       head_depth=model_cfg.head_depth, head_width=model_cfg.head_width,
       conditioning=model_cfg.conditioning, noise_dim=model_cfg.noise_dim,
-      noise_per_step=model_cfg.noise_per_step, dtype=jnp.dtype(model_cfg.compute_dtype))
+      noise_per_step=model_cfg.noise_per_step, dtype=jnp.dtype(model_cfg.compute_dtype),
+      # .get: checkpoints written before the diffusion head have no such fields
+      diffusion_steps=model_cfg.get("diffusion_steps", 100), inference=model_cfg.get("inference", "ddim"),
+      inference_steps=model_cfg.get("inference_steps", 10))
 
 
 def draw_noise(net: PolicyNet, key: jax.Array, num_samples: int, batch: int, dist: str) -> jax.Array:
@@ -102,18 +131,54 @@ def draw_noise(net: PolicyNet, key: jax.Array, num_samples: int, batch: int, dis
 
 def init_params(net: PolicyNet, key: jax.Array, obs_dim: int) -> dict:
   obs_BxTxO = jnp.zeros((1, net.obs_horizon, obs_dim))
+  if net.head == "diffusion":
+    return net.init(key, obs_BxTxO, jnp.zeros((1, 1, net.horizon, net.action_dim)),
+                    timestep=jnp.zeros((), jnp.int32))["params"]
   noise = jnp.zeros((1, 1, net.horizon, net.noise_dim))
   return net.init(key, obs_BxTxO, noise)["params"]
+
+
+def schedule(net: PolicyNet) -> diffusion_head.Schedule:
+  return diffusion_head.squaredcos_cap_v2(net.diffusion_steps)
+
+
+def diffusion_loss(net: PolicyNet, params, obs_BxTxO, act_BxHxA, key: jax.Array, deterministic: bool = True,
+                   rngs=None) -> jax.Array:
+  """DDPM epsilon MSE; one transformer pass, one denoiser pass per window."""
+  def eps_fn(x_BxHxA, t_Bx1):
+    return net.apply({"params": params}, obs_BxTxO, x_BxHxA[None], deterministic, timestep=t_Bx1,
+                     rngs=rngs)[0]
+  return diffusion_head.ddpm_loss(eps_fn, schedule(net), act_BxHxA, key)
+
+
+def sample(net: PolicyNet, params, obs_BxTxO, key: jax.Array, num_samples: int, noise_dist: str,
+           noise_scale: float = 1.0) -> jax.Array:
+  """(num_samples, B, H, A) normalised action chunks from any head; the transformer runs once.
+
+  Energy / MSE: one head pass over all samples (``noise_scale`` scales the energy noise). Diffusion:
+  the encoder and the denoiser's z projections run once, then ``inference_steps`` denoiser passes in
+  one ``lax.scan`` (``noise_scale`` is not used: the sampler's noise is the schedule's)."""
+  if net.head != "diffusion":
+    noise = draw_noise(net, key, num_samples, obs_BxTxO.shape[0], noise_dist)
+    return net.apply({"params": params}, obs_BxTxO, noise_scale * noise)
+  variables = {"params": params}
+  z_BxHxD = net.apply(variables, obs_BxTxO, method=PolicyNet.encode)
+  ctx = net.apply(variables, z_BxHxD[None], method=PolicyNet.denoise_context)
+
+  def eps_fn(x_SxBxHxA, t):
+    return net.apply(variables, ctx, x_SxBxHxA, t, method=PolicyNet.denoise)
+
+  shape = (num_samples, obs_BxTxO.shape[0], net.horizon, net.action_dim)
+  return diffusion_head.sample(eps_fn, schedule(net), key, shape, net.inference, net.inference_steps)
 
 
 def make_sampler(net: PolicyNet, noise_dist: str) -> Callable[..., jax.Array]:
   """``sample_actions(params, obs_BxTxO, key, num_samples) -> (num_samples, B, H, A)`` (normalised units).
 
-  One forward pass: the transformer runs once, the head once over all samples."""
+  One forward pass: the transformer runs once, the head once over all samples (K times for diffusion)."""
 
   def sample_actions(params, obs_BxTxO, key, num_samples: int = 1):
-    noise = draw_noise(net, key, num_samples, obs_BxTxO.shape[0], noise_dist)
-    return net.apply({"params": params}, obs_BxTxO, noise)
+    return sample(net, params, obs_BxTxO, key, num_samples, noise_dist)
 
   return sample_actions
 

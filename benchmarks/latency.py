@@ -1,9 +1,12 @@
 """Policy latency: one call at batch 1 (observation history -> 16-action chunk, i.e. 8 executable actions).
 
-    python benchmarks/latency.py [--exp pusht] [--calls 1000] [--dtypes float32 bfloat16] [--out FILE]
+    python benchmarks/latency.py [--exp pusht] [--heads energy mse diffusion] [--calls 1000]
+                                 [--dtypes float32 bfloat16] [--out FILE]
 
 Median and p99 over ``calls`` device-synchronised calls after warm-up, per head and compute dtype, with the
-parameter count. Random weights: latency does not depend on their values.
+parameter count. Random weights: latency does not depend on their values. The diffusion head is measured
+with both samplers, DDPM-100 (Diffusion Policy's PushT setting) and DDIM-10, one row each (``sampler``);
+the one-pass heads' rows say ``one-pass``.
 """
 
 from __future__ import annotations
@@ -19,6 +22,10 @@ import numpy as np
 from ejax import config, report
 from ejax.model import policy_net
 
+# the diffusion head's rows: DP's PushT sampler and the fast one
+DIFFUSION_SAMPLERS = (["model.inference=ddpm", "model.inference_steps=100"],
+                      ["model.inference=ddim", "model.inference_steps=10"])
+
 
 def measure(cfg, obs_dim: int, action_dim: int, calls: int) -> dict:
   net = policy_net.build(cfg.model, action_dim, cfg.data.obs_horizon, cfg.data.horizon)
@@ -33,7 +40,10 @@ def measure(cfg, obs_dim: int, action_dim: int, calls: int) -> dict:
     t0 = time.perf_counter()
     jax.block_until_ready(sample(params, obs, keys[i], 1))
     times[i] = time.perf_counter() - t0
-  return {"head": cfg.model.head, "compute_dtype": cfg.model.compute_dtype,
+  sampler = "one-pass"
+  if cfg.model.head == "diffusion":
+    sampler = f"{cfg.model.inference}-{cfg.model.inference_steps}"
+  return {"head": cfg.model.head, "sampler": sampler, "compute_dtype": cfg.model.compute_dtype,
           "params": policy_net.count_params(params), "calls": calls,
           "median_ms": float(np.median(times) * 1e3), "p99_ms": float(np.quantile(times, 0.99) * 1e3),
           "chunk": [cfg.data.horizon, action_dim], "executable_actions": cfg.data.n_action_steps}
@@ -43,7 +53,7 @@ def main(argv=None) -> int:
   p = argparse.ArgumentParser()
   p.add_argument("--exp", default="pusht")
   p.add_argument("--set", dest="overrides", action="append", default=[])
-  p.add_argument("--heads", nargs="+", default=["energy", "mse"])
+  p.add_argument("--heads", nargs="+", default=["energy", "mse"], choices=policy_net.HEADS)
   p.add_argument("--dtypes", nargs="+", default=["float32", "bfloat16"])
   p.add_argument("--obs-dim", type=int, default=20)
   p.add_argument("--action-dim", type=int, default=2)
@@ -52,13 +62,14 @@ def main(argv=None) -> int:
   args = p.parse_args(argv)
   rows = []
   for head in args.heads:
-    for dtype in args.dtypes:
-      cfg = config.apply_overrides(config.load(args.exp),
-                                   args.overrides + [f"model.head={head}", f"model.compute_dtype={dtype}"])
-      rows.append(measure(cfg, args.obs_dim, args.action_dim, args.calls))
-      r = rows[-1]
-      print(f"{head:7s} {dtype:9s} {r['params'] / 1e6:6.2f} M params: median {r['median_ms']:.3f} ms, "
-            f"p99 {r['p99_ms']:.3f} ms", flush=True)
+    for sampler in DIFFUSION_SAMPLERS if head == "diffusion" else ([],):
+      for dtype in args.dtypes:
+        cfg = config.apply_overrides(config.load(args.exp), args.overrides + [
+            f"model.head={head}", f"model.compute_dtype={dtype}", *sampler])
+        rows.append(measure(cfg, args.obs_dim, args.action_dim, args.calls))
+        r = rows[-1]
+        print(f"{head:9s} {r['sampler']:9s} {dtype:9s} {r['params'] / 1e6:6.2f} M params: "
+              f"median {r['median_ms']:.3f} ms, p99 {r['p99_ms']:.3f} ms", flush=True)
   out = {"rows": rows, "device": report.device_name(), "commit": report.git_commit(), "batch": 1,
          "command": "python benchmarks/latency.py " + " ".join(sys.argv[1:])}
   if args.out:

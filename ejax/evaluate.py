@@ -9,12 +9,14 @@ non-finite failure.
 
     python -m ejax.evaluate --ckpt runs/pusht-default [--episodes 1000] [--ckpt RUN2 ...]
 
-Several checkpoints of one architecture are evaluated in one graph (``vmap`` over stacked params).
+Several checkpoints of one architecture, and several energy-noise scales (``--noise-scale 0.5 1``), are
+evaluated in one graph: ``vmap`` over stacked (params, noise scale) variants.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import pathlib
@@ -128,26 +130,37 @@ def make_env(cfg):
   return registry.make(cfg.eval.env, max_steps=cfg.eval.max_steps)
 
 
-def evaluate_params(pol: policy_lib.Policy, env, params_stack, num_episodes: int, key: jax.Array,
-                    max_steps: int, seed_start: int = 100000, record: int = 0):
-  """Evaluate K stacked parameter sets (leading axis K) on the same episodes in one graph.
+def variant_act_fn(pol: policy_lib.Policy) -> ActFn:
+  """Like ``policy_act_fn`` for a variant ``{"params": ..., "noise_scale": scalar}``: the noise scale is
+  an array, so a sweep over it is a ``vmap`` like a sweep over checkpoints."""
+  def act(variant, obs_hist_NxTxO, key):
+    scaled = dataclasses.replace(pol, noise_scale=variant["noise_scale"])
+    return scaled.executed(scaled.sample_chunk(variant["params"], obs_hist_NxTxO, key)[0])
+  return act
 
-  Returns (per-checkpoint list of per-episode numpy results, trace of the first checkpoint, timings)."""
-  obs_fn = pol.obs_vector
-  rollout = make_rollout(env, policy_act_fn(pol), obs_fn, pol.obs_horizon, pol.n_action_steps, max_steps,
-                         record)
+
+def evaluate_params(pol: policy_lib.Policy, env, params_stack, num_episodes: int, key: jax.Array,
+                    max_steps: int, seed_start: int = 100000, record: int = 0, noise_scale_K=None):
+  """Evaluate K stacked parameter sets (leading axis K), each with its noise scale (default 1), on the
+  same episodes in one graph.
+
+  Returns (per-variant list of per-episode numpy results, trace of the first variant, timings)."""
+  k = jax.tree.leaves(params_stack)[0].shape[0]
+  noise_scale_K = jnp.ones((k,)) if noise_scale_K is None else jnp.asarray(noise_scale_K, jnp.float32)
+  variants = {"params": params_stack, "noise_scale": noise_scale_K}
+  rollout = make_rollout(env, variant_act_fn(pol), pol.obs_vector, pol.obs_horizon, pol.n_action_steps,
+                         max_steps, record)
   sweep = jax.jit(jax.vmap(rollout, in_axes=(0, None, None)))
   init = jnp.asarray(initial_states(num_episodes, seed_start))
   t0 = time.perf_counter()
-  compiled = sweep.lower(params_stack, init, key).compile()
+  compiled = sweep.lower(variants, init, key).compile()
   t1 = time.perf_counter()
-  results, trace = jax.block_until_ready(compiled(params_stack, init, key))
+  results, trace = jax.block_until_ready(compiled(variants, init, key))
   t2 = time.perf_counter()
   results = jax.device_get(results)
-  k = jax.tree.leaves(params_stack)[0].shape[0]
-  per_ckpt = [{name: np.asarray(v[i]) for name, v in results.items()} for i in range(k)]
+  per_variant = [{name: np.asarray(v[i]) for name, v in results.items()} for i in range(k)]
   trace = jax.tree.map(lambda x: np.asarray(x[0]), jax.device_get(trace)) if record else {}
-  return per_ckpt, trace, {"compile_s": t1 - t0, "run_s": t2 - t1}
+  return per_variant, trace, {"compile_s": t1 - t0, "run_s": t2 - t1}
 
 
 def stack(params_list):
@@ -161,6 +174,8 @@ def parse_args(argv):
   p.add_argument("--episodes", type=int, default=None, help="episodes (default: the config's eval.num_envs)")
   p.add_argument("--seed-start", type=int, default=100000)
   p.add_argument("--seed", type=int, default=0, help="policy noise seed")
+  p.add_argument("--noise-scale", type=float, nargs="+", default=[1.0],
+                 help="energy-head noise scales to sweep (each checkpoint x each scale, one graph)")
   p.add_argument("--out", default=None, help="write the summary JSON here")
   return p.parse_args(argv)
 
@@ -185,17 +200,22 @@ def main(argv=None) -> int:
       return 2
   env = make_env(cfg)
   episodes = args.episodes or cfg.eval.num_envs
-  per_ckpt, _, timing = evaluate_params(pol, env, stack([p for _, p, _ in loaded]), episodes,
-                                        jax.random.key(args.seed), cfg.eval.max_steps, args.seed_start)
+  runs = [(ckpt, rec, scale, params) for ckpt, (_, params, rec) in zip(args.ckpt, loaded)
+          for scale in args.noise_scale]
+  per_variant, _, timing = evaluate_params(pol, env, stack([r[3] for r in runs]), episodes,
+                                           jax.random.key(args.seed), cfg.eval.max_steps, args.seed_start,
+                                           noise_scale_K=[r[2] for r in runs])
   rows = []
-  print(f"{'checkpoint':40s} {'step':>7s} {'score':>7s} {'95% CI':>15s} {'success':>8s} {'95% CI':>15s}")
-  for ckpt, (_, _, rec), res in zip(args.ckpt, loaded, per_ckpt):
+  print(f"{'checkpoint':32s} {'step':>7s} {'noise':>5s} {'score':>7s} {'95% CI':>15s} {'success':>8s} "
+        f"{'95% CI':>15s}")
+  for (ckpt, rec, scale, _), res in zip(runs, per_variant):
     s = summarize(res)
-    rows.append({"ckpt": ckpt, "step": rec["step"], **s})
+    rows.append({"ckpt": ckpt, "step": rec["step"], "noise_scale": scale, **s})
     ms, ss = s["max_reward"], s["success"]
-    print(f"{ckpt:40s} {rec['step']:7d} {ms['mean']:7.3f} [{ms['ci95'][0]:.3f}, {ms['ci95'][1]:.3f}] "
-          f"{ss['mean']:8.3f} [{ss['ci95'][0]:.3f}, {ss['ci95'][1]:.3f}]")
-  print(f"{len(rows)} checkpoint(s) x {episodes} episodes: compile {timing['compile_s']:.1f} s, "
+    print(f"{ckpt:32s} {rec['step']:7d} {scale:5.2f} {ms['mean']:7.3f} "
+          f"[{ms['ci95'][0]:.3f}, {ms['ci95'][1]:.3f}] {ss['mean']:8.3f} "
+          f"[{ss['ci95'][0]:.3f}, {ss['ci95'][1]:.3f}]")
+  print(f"{len(rows)} variant(s) x {episodes} episodes in one graph: compile {timing['compile_s']:.1f} s, "
         f"run {timing['run_s']:.2f} s")
   if args.out:
     pathlib.Path(args.out).write_text(json.dumps({"rows": rows, "timing": timing}, indent=2))

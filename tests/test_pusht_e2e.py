@@ -88,3 +88,17 @@ def test_missing_dataset_explains_how_to_get_it(tmp_path, capsys):
   assert train.main(argv) == 2
   err = capsys.readouterr().err
   assert str(missing) in err and "python -m ejax.data.download pusht" in err
+
+
+@pytest.mark.slow
+def test_evaluate_cli_sweeps_checkpoints_and_noise_scales_in_one_graph(trained, capsys, tmp_path):
+  _, _, _, workdir = trained
+  out = tmp_path / "sweep.json"
+  argv = ["--ckpt", str(workdir), "--ckpt", str(workdir), "--episodes", "8", "--noise-scale", "0", "1",
+          "--out", str(out)]
+  assert evaluate.main(argv) == 0
+  rows = json.loads(out.read_text())["rows"]
+  assert [(r["ckpt"], r["noise_scale"]) for r in rows] == [(str(workdir), 0.0), (str(workdir), 1.0)] * 2
+  assert rows[0]["max_reward"] == rows[2]["max_reward"]  # same checkpoint, same scale, same episodes
+  assert "4 variant(s) x 8 episodes in one graph" in capsys.readouterr().out
+  assert evaluate.main(["--ckpt", str(tmp_path / "none")]) == 2

@@ -10,7 +10,6 @@ compile (median of ``--repeats``), episodes/s and env steps/s.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 
@@ -59,11 +58,7 @@ def main(argv=None) -> int:
                  "nonfinite": int(np.sum(np.asarray(results["nonfinite"]) > 0))})
     print(f"{n} episodes x {cfg.eval.max_steps} steps: compile {compile_s:.1f} s, run {wall:.2f} s "
           f"({n / wall:.0f} episodes/s, {steps / wall / 1e6:.2f} M env steps/s)", flush=True)
-  out = {"rows": rows, "device": report.device_name(), "commit": report.git_commit(),
-         "command": "python benchmarks/eval_throughput.py " + " ".join(sys.argv[1:])}
-  if args.out:
-    with open(args.out, "w") as f:
-      json.dump(out, f, indent=2)
+  report.write_benchmark(args.out, rows, "benchmarks/eval_throughput.py", sys.argv[1:])
   return 0
 
 

@@ -12,7 +12,6 @@ the one-pass heads' rows say ``one-pass``.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 
@@ -70,11 +69,7 @@ def main(argv=None) -> int:
         r = rows[-1]
         print(f"{head:9s} {r['sampler']:9s} {dtype:9s} {r['params'] / 1e6:6.2f} M params: "
               f"median {r['median_ms']:.3f} ms, p99 {r['p99_ms']:.3f} ms", flush=True)
-  out = {"rows": rows, "device": report.device_name(), "commit": report.git_commit(), "batch": 1,
-         "command": "python benchmarks/latency.py " + " ".join(sys.argv[1:])}
-  if args.out:
-    with open(args.out, "w") as f:
-      json.dump(out, f, indent=2)
+  report.write_benchmark(args.out, rows, "benchmarks/latency.py", sys.argv[1:], batch=1)
   return 0
 
 

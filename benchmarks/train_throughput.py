@@ -9,7 +9,6 @@ writes JSON (figures, card, batch, commit, command) to --out.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 
@@ -53,11 +52,7 @@ def main(argv=None) -> int:
     r = rows[-1]
     print(f"{dtype:9s} batch {r['batch_size']}: {r['steps_per_s']:.1f} steps/s, "
           f"{r['samples_per_s']:.0f} samples/s (first call {r['first_call_s']:.1f} s)", flush=True)
-  out = {"rows": rows, "device": report.device_name(), "commit": report.git_commit(),
-         "command": "python benchmarks/train_throughput.py " + " ".join(sys.argv[1:])}
-  if args.out:
-    with open(args.out, "w") as f:
-      json.dump(out, f, indent=2)
+  report.write_benchmark(args.out, rows, "benchmarks/train_throughput.py", sys.argv[1:])
   return 0
 
 

@@ -34,6 +34,15 @@ def device_name() -> str:
   return f"{d.platform}:{getattr(d, 'device_kind', d.platform)} x{jax.device_count()}"
 
 
+def write_benchmark(path: str | None, rows: list[dict], script: str, argv: list[str], **extra) -> dict:
+  """A benchmark's JSON record: its rows plus card, commit and the command that produced them."""
+  out = {"rows": rows, "device": device_name(), "commit": git_commit(),
+         "command": f"python {script} " + " ".join(argv), **extra}
+  if path:
+    pathlib.Path(path).write_text(json.dumps(out, indent=2))
+  return out
+
+
 def plot_learning_curve(workdir: pathlib.Path, steps_per_epoch: int) -> pathlib.Path:
   import matplotlib
   matplotlib.use("Agg")

@@ -7,7 +7,8 @@
 
 Observations are the MJX env's obs dict as float32 NumPy arrays ("state", "keypoint", "agent_pos"). Seeding:
 reset(seed=s) starts from Diffusion Policy's RandomState(s) draw, so seeds 100000.. are DP's test episodes;
-without a seed, the next draw of the env's own gymnasium RNG picks the seed.
+without a seed, the next draw of the env's own gymnasium RNG picks the seed. render() is the JAX rasteriser
+(envs.pusht.raster, jitted once per render_size) plus gym-pusht's red cross on the last action.
 """
 
 from __future__ import annotations
@@ -83,7 +84,8 @@ class PushTGym(gymnasium.Env):
   def render(self):
     if self.render_mode != "rgb_array" or self._state is None:
       return None
-    return pusht_render.render(np.asarray(self._state.obs["state"]), self.render_size, self._last_action)
+    # The state stays a device array: the jitted rasteriser reads it without a host round trip.
+    return pusht_render.render(self._state.obs["state"], self.render_size, self._last_action)
 
 
 def register() -> None:

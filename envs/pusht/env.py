@@ -9,8 +9,10 @@
     state = jax.jit(jax.vmap(env.reset_to))(init_Nx5)              # legacy write order, as DP's test env
 
 obs: "state" (5,) [agent_x, agent_y, block_x, block_y, block_angle in [0, 2pi)], "keypoint" (9, 2) DP's block
-keypoints, "agent_pos" (2,). reward = clip(coverage / 0.95, 0, 1); done on coverage > 0.95, at `max_steps`
-steps, or when the physics turns non-finite (then the last finite state is kept and metrics["nonfinite"] = 1).
+keypoints, "agent_pos" (2,); with `pixels=True` also "pixels" (96, 96, 3) uint8, the recorded frames' picture
+(envs.pusht.raster, computed from the state inside reset/step).
+reward = clip(coverage / 0.95, 0, 1); done on coverage > 0.95, at `max_steps` steps, or when the physics
+turns non-finite (then the last finite state is kept and metrics["nonfinite"] = 1).
 A done state is frozen: `step` returns it unchanged (reward included), so sum rewards with a `done` mask or
 use metrics["max_reward"] (DP's per-episode score). Max metrics count the states that `step` returned.
 """
@@ -23,7 +25,7 @@ import numpy as np
 from mujoco import mjx
 
 from envs import base
-from envs.pusht import geometry, physics
+from envs.pusht import geometry, physics, raster
 
 
 class PushT:
@@ -38,6 +40,9 @@ class PushT:
       contact problem (<= 3 active contacts, 5 dofs) matches 100 iterations to 0.001 px from 3 / 4 on;
       2 iterations leave a few transitions unconverged by up to 5 px (FIDELITY.md). More
       costs GPU time for nothing.
+    pixels: add obs["pixels"], the (pixel_size, pixel_size, 3) uint8 frame of the state (~4.5 MFLOP a frame at
+      96 px, envs.pusht.raster); off, nothing is rendered.
+    pixel_size: side of that frame (Diffusion Policy's image policy: 96).
   """
 
   def __init__(
@@ -47,6 +52,8 @@ class PushT:
     legacy: bool = True,
     solver_iterations: int = 4,
     ls_iterations: int = 4,
+    pixels: bool = False,
+    pixel_size: int = 96,
   ):
     self.max_steps = int(max_steps)
     self.n_substeps = int(n_substeps)
@@ -55,7 +62,10 @@ class PushT:
     self.mjx_model = mjx.put_model(self.mj_model)
     self._data0 = mjx.make_data(self.mjx_model)
     self.action_size = 2
+    self.pixels, self.pixel_size = bool(pixels), int(pixel_size)
     self.observation_shapes = {"state": (5,), "keypoint": (9, 2), "agent_pos": (2,)}
+    if self.pixels:
+      self.observation_shapes["pixels"] = (self.pixel_size, self.pixel_size, 3)
 
   # -- reset ---------------------------------------------------------------------------------------
   def sample_initial_state(self, key) -> jax.Array:
@@ -129,13 +139,15 @@ class PushT:
     return base.freeze_where(state.done, state, new)
 
   # -- observations --------------------------------------------------------------------------------
-  @staticmethod
-  def _observe(data: mjx.Data) -> dict[str, jax.Array]:
+  def _observe(self, data: mjx.Data) -> dict[str, jax.Array]:
     pose_3 = physics.block_pose(data)
     agent_2 = physics.agent_pos(data)
     wrapped_3 = pose_3.at[2].set(jnp.mod(pose_3[2], 2 * np.pi))
-    return {
+    obs = {
       "state": jnp.concatenate([agent_2, wrapped_3]),
       "keypoint": geometry.keypoints(pose_3),
       "agent_pos": agent_2,
     }
+    if self.pixels:
+      obs["pixels"] = raster.render(obs["state"], self.pixel_size)
+    return obs

@@ -1,56 +1,42 @@
-"""Top-down PushT picture with OpenCV (NumPy, host side): goal T, block T, agent circle, like gym-pusht."""
+"""Host-side PushT picture (NumPy in, uint8 NumPy out) for videos and the Gymnasium adapter.
+
+The drawing itself is envs.pusht.raster (JAX, jitted once per size), so training videos, gym render() and
+the env's "pixels" observation are the same picture; this module adds only gym-pusht's red action cross,
+which the pixel observation does not have. The earlier OpenCV drawing matched the recorded frames to
+MAE 0.21 / 255 and the rasteriser to 0.25 (FIDELITY.md, Rendering), so one implementation is enough.
+"""
 
 from __future__ import annotations
 
+import functools
+
 import cv2
+import jax
+import jax.numpy as jnp
 import numpy as np
 
-from envs.pusht import geometry
+from envs.pusht import raster
 
-# gym-pusht's colours (RGB): LightGreen goal, LightSlateGray block lightened 1.2x, RoyalBlue agent.
-GOAL_RGB = (144, 238, 144)
-BLOCK_RGB = (143, 163, 184)
-BLOCK_EDGE_RGB = (119, 136, 153)
-AGENT_RGB = (65, 105, 225)
-AGENT_INNER_RGB = (78, 126, 255)
-WALL_RGB = (211, 211, 211)
-WORLD = 512
+WORLD = raster.WORLD
+# uint8 colours, for callers that check pixels (RGB).
+GOAL_RGB, BLOCK_RGB, BLOCK_EDGE_RGB, AGENT_RGB, AGENT_INNER_RGB, WALL_RGB = (
+  tuple(int(c) for c in rgb)
+  for rgb in (raster.GOAL_RGB, raster.BLOCK_RGB, raster.BLOCK_EDGE_RGB, raster.AGENT_RGB,
+              raster.AGENT_INNER_RGB, raster.WALL_RGB)
+)
 
 
-def _t_polygons(pose_3):
-  c, s = np.cos(pose_3[2]), np.sin(pose_3[2])
-  rot_2x2 = np.array([[c, -s], [s, c]])
-  return [rect_4x2 @ rot_2x2.T + pose_3[:2] for rect_4x2 in geometry.T_RECTS_2x4x2]
+@functools.lru_cache(maxsize=None)
+def _jitted(size: int):
+  return jax.jit(functools.partial(raster.render, size=size))
 
 
 def render(state_5, size: int = 96, action_2=None) -> np.ndarray:
   """(size, size, 3) uint8 RGB of [agent_x, agent_y, block_x, block_y, block_angle] (rows = y, as gym-pusht).
 
-  Drawn at 512 x 512 and resized (INTER_LINEAR) like the reference; `action_2` adds its red cross marker.
+  `action_2` (px) adds gym-pusht's red cross marker, as its render() does.
   """
-  state_5 = np.asarray(state_5, np.float64)
-  img = np.full((WORLD, WORLD, 3), 255, np.uint8)
-  shift = 4  # sub-pixel precision for cv2 drawing
-  scale = 1 << shift
-
-  def poly(points_Nx2, color, fill=True):
-    pts = np.round(points_Nx2 * scale).astype(np.int32)[None]
-    if fill:
-      cv2.fillPoly(img, pts, color, lineType=cv2.LINE_AA, shift=shift)
-    else:
-      cv2.polylines(img, pts, True, color, thickness=2, lineType=cv2.LINE_AA, shift=shift)
-
-  for edge in ([5, 5, 506, 5], [506, 5, 506, 506], [506, 506, 5, 506], [5, 506, 5, 5]):
-    cv2.line(img, tuple(edge[:2]), tuple(edge[2:]), WALL_RGB, thickness=4)
-  for rect in _t_polygons(np.asarray(geometry.GOAL_POSE)):
-    poly(rect, GOAL_RGB)
-  for rect in _t_polygons(state_5[2:5]):
-    poly(rect, BLOCK_RGB)
-    poly(rect, BLOCK_EDGE_RGB, fill=False)
-  center = tuple(np.round(state_5[:2] * scale).astype(int))
-  cv2.circle(img, center, 15 * scale, AGENT_RGB, -1, lineType=cv2.LINE_AA, shift=shift)
-  cv2.circle(img, center, 11 * scale, AGENT_INNER_RGB, -1, lineType=cv2.LINE_AA, shift=shift)
-  img = cv2.resize(img, (size, size))
+  img = np.array(_jitted(int(size))(jnp.asarray(state_5, jnp.float32)))
   if action_2 is not None and np.all(np.isfinite(action_2)):
     coord = tuple((np.asarray(action_2) / WORLD * size).astype(np.int32).tolist())
     cv2.drawMarker(img, coord, (255, 0, 0), cv2.MARKER_CROSS, max(1, int(8 / 96 * size)), max(1, size // 96))

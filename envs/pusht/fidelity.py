@@ -288,7 +288,11 @@ def main(argv=None) -> None:
   if args.notes:
     text += "\n" + pathlib.Path(args.notes).read_text()
   print(text)
-  pathlib.Path(args.out).write_text(text)
+  out = pathlib.Path(args.out)
+  # The Rendering section belongs to envs.pusht.raster_fidelity (another, slower measurement): keep it.
+  old = out.read_text() if out.exists() else ""
+  keep = old[old.find("## Rendering"):] if "## Rendering" in old else ""
+  out.write_text(text + ("\n" + keep if keep else ""))
 
 
 if __name__ == "__main__":

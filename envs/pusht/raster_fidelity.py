@@ -93,7 +93,7 @@ def section(stats, zarr_path, png_path, frames, seconds: float) -> str:
     "gives 1.59 on a 300-frame sample) and blends them with cv2's weights. What remains is edge pixels:",
     "the original drawing's anti-aliasing rule (integer-rounded vertices, its own edge ramp) is not a",
     "distance ramp, so edge pixels differ by a few levels, and uint8 rounding differs by one at blends.",
-    "(fidelity.py rewrites FIDELITY.md without this section: rerun this command after it.)",
+    "(envs.pusht.fidelity keeps this section, the last of the file, when it rewrites FIDELITY.md.)",
   ]
   return "\n".join(lines) + "\n"
 

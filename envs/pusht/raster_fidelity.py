@@ -93,6 +93,8 @@ def section(stats, zarr_path, png_path, frames, seconds: float) -> str:
     "gives 1.59 on a 300-frame sample) and blends them with cv2's weights. What remains is edge pixels:",
     "the original drawing's anti-aliasing rule (integer-rounded vertices, its own edge ramp) is not a",
     "distance ramp, so edge pixels differ by a few levels, and uint8 rounding differs by one at blends.",
+    "For scale: the OpenCV drawing it replaces (render.py before, cv2 LINE_AA at 512 px then resize) scored",
+    "MAE 0.21 on 40 frames. Cost: ~4.5 MFLOP a frame at 96 px (36,864 taps); no GPU timing here.",
     "(envs.pusht.fidelity keeps this section, the last of the file, when it rewrites FIDELITY.md.)",
   ]
   return "\n".join(lines) + "\n"

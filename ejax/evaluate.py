@@ -11,6 +11,9 @@ non-finite failure.
 
 Several checkpoints of one architecture, and several energy-noise scales (``--noise-scale 0.5 1``), are
 evaluated in one graph: ``vmap`` over stacked (params, noise scale) variants.
+
+Episodes are split over every device (``ejax.sharding``: initial states on the ``data`` axis, params
+replicated; counts padded to a multiple of the device count, the padding's results dropped).
 """
 
 from __future__ import annotations
@@ -29,6 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ejax import policy as policy_lib
+from ejax import sharding
 
 # (params, obs_hist_NxTxO, key) -> (N, Ta, A) actions to execute, env units
 ActFn = Callable[[object, jax.Array, jax.Array], jax.Array]
@@ -140,9 +144,10 @@ def variant_act_fn(pol: policy_lib.Policy) -> ActFn:
 
 
 def evaluate_params(pol: policy_lib.Policy, env, params_stack, num_episodes: int, key: jax.Array,
-                    max_steps: int, seed_start: int = 100000, record: int = 0, noise_scale_K=None):
+                    max_steps: int, seed_start: int = 100000, record: int = 0, noise_scale_K=None,
+                    mesh: jax.sharding.Mesh | None = None):
   """Evaluate K stacked parameter sets (leading axis K), each with its noise scale (default 1), on the
-  same episodes in one graph.
+  same episodes in one graph, the episodes split over ``mesh`` (default: every device).
 
   Returns (per-variant list of per-episode numpy results, trace of the first variant, timings)."""
   k = jax.tree.leaves(params_stack)[0].shape[0]
@@ -150,17 +155,33 @@ def evaluate_params(pol: policy_lib.Policy, env, params_stack, num_episodes: int
   variants = {"params": params_stack, "noise_scale": noise_scale_K}
   rollout = make_rollout(env, variant_act_fn(pol), pol.obs_vector, pol.obs_horizon, pol.n_action_steps,
                          max_steps, record)
-  sweep = jax.jit(jax.vmap(rollout, in_axes=(0, None, None)))
-  init = jnp.asarray(initial_states(num_episodes, seed_start))
+  mesh = mesh or sharding.make_mesh()
+  sweep = jax.jit(jax.vmap(rollout, in_axes=(0, None, None)), out_shardings=sharding.replicated(mesh))
+  init, variants = place(initial_states(num_episodes, seed_start), variants, mesh)
+  key = sharding.put(key, sharding.replicated(mesh))
   t0 = time.perf_counter()
   compiled = sweep.lower(variants, init, key).compile()
   t1 = time.perf_counter()
   results, trace = jax.block_until_ready(compiled(variants, init, key))
   t2 = time.perf_counter()
   results = jax.device_get(results)
-  per_variant = [{name: np.asarray(v[i]) for name, v in results.items()} for i in range(k)]
+  per_variant = [{name: np.asarray(v[i, :num_episodes]) for name, v in results.items()} for i in range(k)]
   trace = jax.tree.map(lambda x: np.asarray(x[0]), jax.device_get(trace)) if record else {}
   return per_variant, trace, {"compile_s": t1 - t0, "run_s": t2 - t1}
+
+
+def place(init_Nx5: np.ndarray, params, mesh: jax.sharding.Mesh):
+  """-> (initial states padded and split over ``data``, params on ``mesh``). Params already on the mesh
+  (a training state's, replicated or FSDP-sharded) stay as they are; others are replicated."""
+  padded_Nx5, _ = sharding.pad_to_multiple(np.asarray(init_Nx5, np.float32), mesh)
+  init = sharding.put(padded_Nx5, sharding.batch_sharding(mesh))
+
+  def on_mesh(x):
+    if isinstance(x, jax.Array) and getattr(x.sharding, "mesh", None) == mesh:
+      return x
+    return sharding.put(x, sharding.replicated(mesh))
+
+  return init, jax.tree.map(on_mesh, params)
 
 
 def stack(params_list):

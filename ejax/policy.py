@@ -63,7 +63,8 @@ def load(workdir: str | pathlib.Path, step: int | None = None, use_ema: bool | N
   cfg = ml_collections.ConfigDict(record["config"])
   pol = from_config(cfg, normalize.from_json(record["stats"]), record["action_dim"])
   mgr = checkpoint.manager(workdir)
-  raw = mgr.restore(step, args=ocp.args.Composite(state=ocp.args.StandardRestore()))["state"]
+  target = checkpoint.one_device_target(mgr, step)  # restores on any device count, whatever wrote it
+  raw = mgr.restore(step, args=ocp.args.Composite(state=ocp.args.StandardRestore(target)))["state"]
   use_ema = cfg.ema.enabled if use_ema is None else use_ema
   params = raw["ema_params"] if use_ema else raw["params"]
   record = dict(record, step=step)

@@ -5,6 +5,10 @@ the compiled graph from windows that live on the device (``ejax.data.windows``),
 ``steps_per_call`` steps are fused with ``lax.scan``, so the host only logs. Every key is
 ``fold_in(base, step)`` and every batch a pure function of the step, so a resumed run is the same
 computation as an uninterrupted one.
+
+Devices (``ejax.sharding``): the global batch is split over a ``data`` mesh of every device, the state
+replicated (or FSDP-sharded), the windows replicated; one program for 1 device, N devices and M hosts
+(``jax.distributed`` joins when ``JAX_COORDINATOR_ADDRESS`` etc. are set). Only process 0 writes logs.
 """
 
 from __future__ import annotations
@@ -26,13 +30,14 @@ import ml_collections
 import optax
 import tqdm
 
-from ejax import checkpoint, config, datasets, losses, metrics_log, optim, report, train_eval
+from ejax import checkpoint, config, datasets, losses, metrics_log, optim, report, sharding, train_eval
 from ejax.data import errors, normalize, windows
 from ejax.model import policy_net
 
 # Fields that may change between a run and its resumption.
+# Device layout may change too: a checkpoint restores onto any mesh.
 RESUMABLE_CHANGES = ("train.stop_at_step", "train.time_limit_s", "train.log_every", "train.val_every",
-                     "run.workdir")
+                     "run.workdir", "train.num_devices", "train.param_sharding", "train.fsdp_min_size")
 
 
 @flax.struct.dataclass
@@ -55,6 +60,7 @@ class Trainer:
   info: dict
   total_steps: int
   steps_per_epoch: int
+  mesh: jax.sharding.Mesh
 
 
 def step_counts(train_cfg, num_windows: int) -> tuple[int, int]:
@@ -72,20 +78,35 @@ def step_counts(train_cfg, num_windows: int) -> tuple[int, int]:
   return math.ceil(total / k) * k, steps_per_epoch
 
 
-def make_trainer(cfg: ml_collections.ConfigDict) -> Trainer:
+def make_trainer(cfg: ml_collections.ConfigDict, mesh: jax.sharding.Mesh | None = None) -> Trainer:
+  """``mesh``: default ``sharding.make_mesh(cfg.train.num_devices)``; the windows go on it replicated."""
+  mesh = mesh or sharding.make_mesh(cfg.train.num_devices)
+  sharding.check_divisible(cfg.train.batch_size, mesh, "train.batch_size")
   train_data, val_data, stats, info = datasets.build(cfg.data, cfg.seed)
+  train_data, val_data = sharding.put((train_data, val_data), sharding.replicated(mesh))
   net = policy_net.build(cfg.model, info["action_dim"], cfg.data.obs_horizon, cfg.data.horizon)
   total, per_epoch = step_counts(cfg.train, train_data.num_windows)
   lr = optim.schedule(cfg.optim, total)
   return Trainer(cfg, net, optim.optimizer(cfg.optim, lr), lr, train_data, val_data, stats, info, total,
-                 per_epoch)
+                 per_epoch, mesh)
 
 
-def init_state(tr: Trainer, key: jax.Array) -> TrainState:
+def _local_state(tr: Trainer, key: jax.Array) -> TrainState:
   params = policy_net.init_params(tr.net, key, tr.info["obs_dim"])
   # a copy, not an alias: the state is donated and one buffer cannot be donated twice
   return TrainState(step=jnp.zeros((), jnp.int32), params=params, ema_params=jax.tree.map(jnp.copy, params),
                     opt_state=tr.tx.init(params))
+
+
+def state_shardings(tr: Trainer):
+  """The sharding of every state leaf on ``tr.mesh`` (``train.param_sharding``), from shapes alone."""
+  shapes = jax.eval_shape(lambda: _local_state(tr, jax.random.key(0)))
+  return sharding.state_shardings(shapes, tr.mesh, tr.cfg.train.param_sharding, tr.cfg.train.fsdp_min_size)
+
+
+def init_state(tr: Trainer, key: jax.Array) -> TrainState:
+  """Initialised on this process's default device (same seed, same values everywhere), then laid out."""
+  return sharding.put(_local_state(tr, key), state_shardings(tr))
 
 
 def loss_fn(net: policy_net.PolicyNet, cfg, params, batch: dict, key: jax.Array):
@@ -128,7 +149,10 @@ def make_train_step(tr: Trainer):
 def batch_for_step(tr: Trainer, data: windows.WindowData, key_data: jax.Array, step: jax.Array) -> dict:
   idx_B = windows.epoch_indices(key_data, data.num_windows, step // tr.steps_per_epoch,
                                 step % tr.steps_per_epoch, tr.cfg.train.batch_size)
-  return windows.gather(data, idx_B, tr.cfg.data.obs_horizon)
+  # the one line that makes the step data-parallel: XLA partitions everything downstream of the batch
+  # over ``data`` and all-reduces the gradients
+  return jax.lax.with_sharding_constraint(windows.gather(data, idx_B, tr.cfg.data.obs_horizon),
+                                          sharding.batch_sharding(tr.mesh))
 
 
 def make_run_steps(tr: Trainer, max_traces: int | None = None):
@@ -146,7 +170,8 @@ def make_run_steps(tr: Trainer, max_traces: int | None = None):
 
   if max_traces is not None:
     run = chex.assert_max_traces(run, n=max_traces)
-  return jax.jit(run, donate_argnums=0)
+  # the state keeps its layout from call to call (no resharding, no recompilation)
+  return jax.jit(run, donate_argnums=0, out_shardings=(state_shardings(tr), sharding.replicated(tr.mesh)))
 
 
 def make_val_loss(tr: Trainer):
@@ -156,12 +181,14 @@ def make_val_loss(tr: Trainer):
     batch = windows.gather(data, jnp.arange(num), tr.cfg.data.obs_horizon)
     loss, aux = loss_fn(tr.net, tr.cfg, params, batch, key)
     return {"loss": loss, **aux}
-  return jax.jit(val)
+  return jax.jit(val, out_shardings=sharding.replicated(tr.mesh))
 
 
-def keys(cfg) -> dict[str, jax.Array]:
+def keys(cfg, mesh: jax.sharding.Mesh | None = None) -> dict[str, jax.Array]:
+  """Keys by purpose; with ``mesh``, replicated on it (global arrays, as multi-process jit needs)."""
   key_init, key_data, key_train, key_val = jax.random.split(jax.random.key(cfg.seed), 4)
-  return {"init": key_init, "data": key_data, "train": key_train, "val": key_val}
+  k = {"init": key_init, "data": key_data, "train": key_train, "val": key_val}
+  return sharding.put(k, sharding.replicated(mesh)) if mesh is not None else k
 
 
 def eval_params(cfg, state: TrainState):
@@ -183,28 +210,31 @@ def train(cfg: ml_collections.ConfigDict, workdir: str | pathlib.Path | None = N
           progress: bool = True) -> tuple[Trainer, TrainState]:
   workdir = pathlib.Path(workdir) if workdir else default_workdir(cfg)
   tr = make_trainer(cfg)
-  k = keys(cfg)
+  k = keys(cfg, tr.mesh)
   state = init_state(tr, k["init"])
+  main_process = sharding.is_main_process()
   mgr = checkpoint.manager(workdir, cfg.train.keep_ckpts)
   if mgr.latest_step() is not None:
     if not resume:
       raise config.ConfigError(f"{workdir} already holds checkpoints (latest step {mgr.latest_step()}); "
                                "pass --resume to continue it or choose another --workdir")
-    state, saved = checkpoint.restore(mgr, state)
+    state, saved = checkpoint.restore(mgr, state)  # onto this run's mesh, whatever the saving run's was
     changed = [d for d in config.diff(ml_collections.ConfigDict(saved["config"]), cfg)
                if d not in RESUMABLE_CHANGES]
     if changed:
       raise config.ConfigError(f"cannot resume {workdir}: config differs from the checkpoint in {changed}")
   record = record_for(tr)
-  (workdir / "config.json").write_text(json.dumps(record["config"], indent=2))
+  if main_process:
+    (workdir / "config.json").write_text(json.dumps(record["config"], indent=2))
   run_steps, val_loss = make_run_steps(tr), make_val_loss(tr)
   evaluator = None
   if cfg.eval.enabled:
-    evaluator = train_eval.RunEvaluator(cfg, tr.stats, tr.info["action_dim"], workdir)
+    evaluator = train_eval.RunEvaluator(cfg, tr.stats, tr.info["action_dim"], workdir, tr.mesh)
   if evaluator and (workdir / "metrics.jsonl").exists():  # a resumed run keeps its evaluation history
     evaluator.history = [{"step": r["step"], "score": r["eval/score"]}
                          for r in metrics_log.read_jsonl(workdir / "metrics.jsonl") if "eval/score" in r]
-  log = metrics_log.MetricsLog(workdir)
+  log = metrics_log.MetricsLog(workdir) if main_process else _NoLog()
+  progress = progress and main_process
   step, start = int(state.step), time.monotonic()
   first_step = step
   stop = min(tr.total_steps, cfg.train.stop_at_step or tr.total_steps)
@@ -224,7 +254,7 @@ def train(cfg: ml_collections.ConfigDict, workdir: str | pathlib.Path | None = N
         rate = (step - first_step) * cfg.train.batch_size / elapsed
         bar.set_postfix(loss=f"{float(metrics['loss']):.4f}", lr=f"{float(metrics['lr']):.2e}",
                         samples_per_s=f"{rate:.0f}")
-        if not progress:
+        if not progress and main_process:
           print(f"step {step}/{tr.total_steps} loss {float(metrics['loss']):.4f} "
                 f"lr {float(metrics['lr']):.2e} samples/s {rate:.0f}", flush=True)
       if step % cfg.train.val_every < every or step == stop:
@@ -232,7 +262,7 @@ def train(cfg: ml_collections.ConfigDict, workdir: str | pathlib.Path | None = N
       if evaluator and cfg.eval.every_steps and step % cfg.eval.every_steps < every and step < stop:
         summary = evaluator.periodic(eval_params(cfg, state), step, step / tr.steps_per_epoch)
         log.write(step, {"score": summary["score"], "success": summary["success"]["mean"]}, "eval")
-        if not progress:
+        if not progress and main_process:
           print(f"step {step} eval score {summary['score']:.3f} success {summary['success']['mean']:.3f}",
                 flush=True)
       timed_out = bool(cfg.train.time_limit_s) and time.monotonic() - start > cfg.train.time_limit_s
@@ -244,7 +274,7 @@ def train(cfg: ml_collections.ConfigDict, workdir: str | pathlib.Path | None = N
     bar.close()
     log.close()
   train_seconds = time.monotonic() - start
-  if timed_out:
+  if timed_out and main_process:
     print(f"time limit reached at step {step}/{tr.total_steps}; continue with --resume", file=sys.stderr)
   elif step == tr.total_steps:
     finish(tr, state, workdir, evaluator, log_dir=workdir, train_seconds=train_seconds,
@@ -272,16 +302,27 @@ def finish(tr: Trainer, state: TrainState, workdir: pathlib.Path, evaluator, log
     summary.update(final_eval=final, eval_seconds=run_s, eval_compile_seconds=compile_s,
                    protocol_score=evaluator.protocol_score(), best_k=cfg.eval.best_k,
                    eval_history=evaluator.history)
-    if cfg.eval.record_episodes:
+    if cfg.eval.record_episodes and sharding.is_main_process():
       record.write_videos(trace, workdir / "videos", lambda s: render.render(s, 256))
       record.write_mcap(trace, workdir / "episodes.mcap")
     if progress:
       ms = final["max_reward"]
       print(f"final evaluation, {episodes} episodes: score {ms['mean']:.3f} "
             f"(95% CI {ms['ci95'][0]:.3f}-{ms['ci95'][1]:.3f}), success {final['success']['mean']:.3f}")
-  report.plot_learning_curve(workdir, tr.steps_per_epoch)
-  report.write(workdir, summary)
+  if sharding.is_main_process():  # every process evaluated (a collective); one writes
+    report.plot_learning_curve(workdir, tr.steps_per_epoch)
+    report.write(workdir, summary)
   return summary
+
+
+class _NoLog:
+  """The metrics log of processes other than 0."""
+
+  def write(self, *args, **kwargs) -> None:
+    pass
+
+  def close(self) -> None:
+    pass
 
 
 def parse_args(argv):
@@ -298,6 +339,7 @@ def parse_args(argv):
 def main(argv=None) -> int:
   args = parse_args(argv)
   try:
+    sharding.initialize_distributed()
     cfg = config.apply_overrides(config.load(args.exp), args.overrides)
     train(cfg, args.workdir, args.resume, progress=not args.no_progress)
   except (config.ConfigError, FileNotFoundError, errors.DataError) as e:

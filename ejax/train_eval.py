@@ -4,6 +4,10 @@ One rollout function is compiled per episode count and reused by every evaluatio
 protocol number is the mean score of the best ``best_k`` periodic evaluations (the paper's "average of
 the best 3 checkpoints"); it is optimistic (selected on the same episodes), so the report also gives
 the final EMA weights' score on ``final_episodes`` fresh-seed episodes, which is the honest figure.
+
+Episodes are split over the devices of the mesh (padded to a multiple of the device count with copies
+of the last initial state, whose results are dropped); results come back replicated, so every process
+of a multi-host run holds them all.
 """
 
 from __future__ import annotations
@@ -12,18 +16,19 @@ import pathlib
 import time
 
 import jax
-import jax.numpy as jnp
 import orbax.checkpoint as ocp
 
-from ejax import evaluate, policy
+from ejax import evaluate, policy, sharding
 
 
 class RunEvaluator:
-  def __init__(self, cfg, stats: dict, action_dim: int, workdir: pathlib.Path):
+  def __init__(self, cfg, stats: dict, action_dim: int, workdir: pathlib.Path,
+               mesh: jax.sharding.Mesh | None = None):
     self.cfg = cfg
+    self.mesh = mesh or sharding.make_mesh(cfg.train.num_devices)
     self.policy = policy.from_config(cfg, stats, action_dim)
     self.env = evaluate.make_env(cfg)
-    self.key = jax.random.key(cfg.eval.seed)
+    self.key = sharding.put(jax.random.key(cfg.eval.seed), sharding.replicated(self.mesh))
     self._compiled: dict[tuple[int, int], object] = {}
     self.compile_seconds: dict[tuple[int, int], float] = {}
     self.history: list[dict] = []  # {"step", "score", "success", ...} per periodic evaluation
@@ -40,18 +45,19 @@ class RunEvaluator:
                                  self.policy.obs_horizon, self.policy.n_action_steps, self.cfg.eval.max_steps,
                                  record)
       t0 = time.perf_counter()
-      self._compiled[cache_key] = jax.jit(fn).lower(params, init_Nx5, self.key).compile()
+      jitted = jax.jit(fn, out_shardings=sharding.replicated(self.mesh))
+      self._compiled[cache_key] = jitted.lower(params, init_Nx5, self.key).compile()
       self.compile_seconds[cache_key] = time.perf_counter() - t0
     return self._compiled[cache_key]
 
   def run(self, params, num_episodes: int, seed_start: int, record: int = 0):
     """-> (summary, per-episode results, trace, seconds after compile)."""
-    init = jnp.asarray(evaluate.initial_states(num_episodes, seed_start))
+    init, params = evaluate.place(evaluate.initial_states(num_episodes, seed_start), params, self.mesh)
     fn = self._executable(params, init, record)
     t0 = time.perf_counter()
     results, trace = jax.block_until_ready(fn(params, init, self.key))
     seconds = time.perf_counter() - t0
-    results = jax.device_get(results)
+    results = {k: v[:num_episodes] for k, v in jax.device_get(results).items()}
     return evaluate.summarize(results), results, jax.device_get(trace), seconds
 
   def periodic(self, params, step: int, epoch: float) -> dict:

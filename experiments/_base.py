@@ -72,6 +72,9 @@ def base_config() -> ml_collections.ConfigDict:
   cfg.train.val_every = 1000
   cfg.train.stop_at_step = 0          # > 0: checkpoint and stop there (resume with --resume)
   cfg.train.time_limit_s = 0.0        # > 0: checkpoint and stop after this long
+  cfg.train.num_devices = 0           # devices of the data mesh (0: every device of every process)
+  cfg.train.param_sharding = "replicated"  # replicated | fsdp (large arrays split over the data axis)
+  cfg.train.fsdp_min_size = 1 << 16   # fsdp: arrays with fewer elements stay replicated
 
   cfg.eval = ml_collections.ConfigDict()
   cfg.eval.enabled = False

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import functools
 from typing import Any, Callable
 
 from envs.pusht import env as pusht_env
 
 ENVS: dict[str, Callable[..., Any]] = {
   "pusht": pusht_env.PushT,
+  "pusht_image": functools.partial(pusht_env.PushT, pixels=True),  # + obs["pixels"], rendered in-graph
 }
 
 

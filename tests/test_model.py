@@ -76,6 +76,15 @@ def test_concat_ablation_depends_on_noise_at_init():
   assert not np.allclose(head.apply(hp, z, jnp.zeros((3, 4))), head.apply(hp, z, jnp.ones((3, 4))))
 
 
+def test_concat_ablation_samples_several_noises_of_one_z():
+  """As the policy calls it: z (1, B, H, D) shared by S noise draws (S, B, H, N) -> S different samples."""
+  net = tiny_net(conditioning="concat")
+  params = policy_net.init_params(net, jax.random.key(0), obs_dim=4)
+  samples = policy_net.sample(net, params, jnp.ones((3, 2, 4)), jax.random.key(1), 2, "uniform_half")
+  assert samples.shape == (2, 3, net.horizon, net.action_dim)
+  assert not np.allclose(samples[0], samples[1])
+
+
 def test_attention_masks():
   full = transformer.attention_mask("full", 2, 3)
   causal = transformer.attention_mask("causal", 2, 3)

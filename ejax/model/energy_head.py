@@ -85,6 +85,7 @@ class EnergyHead(nn.Module):
       x = nn.LayerNorm(use_scale=False, use_bias=False, dtype=self.dtype, name="final_ln")(x)
       x = modulate(x, shift, scale)
     elif self.conditioning == "concat":
+      z = jnp.broadcast_to(z, noise.shape[:-1] + z.shape[-1:])  # z is shared by the S samples' noise
       x = nn.Dense(self.width, dtype=self.dtype, name="input")(jnp.concatenate([z, noise], axis=-1))
       for i in range(self.depth):
         x = PlainBlock(self.width, self.dtype, name=f"block{i}")(x)

@@ -1,0 +1,291 @@
+"""Ablations in few graphs: S seeds x V variants of one architecture trained in one compiled graph, and
+every trained model of a study (any architectures) evaluated on the same episodes in one graph.
+
+A *group* is one architecture: a config. Its models differ by seed (initialisation, batch order, noise:
+``train.keys`` of ``seed``) and by per-variant scalars that change no shape (``SCALARS``, e.g.
+``loss.alpha``), carried as arrays: ``vmap`` of the existing ``train_step`` over the stacked states. The
+data is built once per group from its config (as ``train.train`` builds it; for PushT it does not depend
+on the seed). Width, depth, conditioning or noise distribution change the graph: each is its own group.
+
+Evaluation (``evaluate_groups``): the episodes of every model of every group are one env batch, and each
+re-planning round runs each group's policy on its slice; the env (whose compile dominates, ~28 s on a
+CPU) is compiled once per study, not once per group.
+
+    trained = [sweep.train_group(cfg, seeds=(0, 1, 2), scalars={"loss.alpha": (0.5, 1.0, 1.5, 2.0)})]
+    results = sweep.evaluate_groups(trained, num_episodes=500, key=jax.random.key(0))
+    rows = sweep.table(trained, results)        # one row per (group, variant): mean over seeds, 95% CIs
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+import os
+import shlex
+import time
+from collections.abc import Mapping, Sequence
+
+import chex
+import jax
+import jax.numpy as jnp
+import ml_collections
+import numpy as np
+
+from ejax import config, evaluate, policy, report, train
+from ejax.model import policy_net
+
+# Config fields that may differ between the variants of one group (read by the train step as numbers).
+SCALARS = ("loss.alpha",)
+
+# Student-t 97.5% quantiles by degrees of freedom: the 95% interval of a mean over a few seeds.
+_T975 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262,
+         10: 2.228, 15: 2.131, 20: 2.086, 30: 2.042}
+
+
+@dataclasses.dataclass
+class Trained:
+  """One group after training: K = V x S models, variant-major (model k = variant k // S, seed k % S)."""
+  name: str
+  cfg: ml_collections.ConfigDict
+  trainer: train.Trainer
+  policy: policy.Policy
+  params_K: object                 # evaluation parameters (EMA if enabled), leading axis K
+  variants: list[dict]             # per model: {"seed": s, <scalar path>: value, ...}
+  loss_CxK: np.ndarray             # training loss per call (mean over its fused steps) per model
+  seconds: dict                    # train_s: data, compile and every step
+
+
+def with_scalars(cfg: ml_collections.ConfigDict, values: Mapping[str, jax.Array]
+                 ) -> ml_collections.ConfigDict:
+  """A copy of ``cfg`` whose ``SCALARS`` fields hold ``values`` (traced arrays allowed: ConfigDict refuses
+  to retype a float field, so the section is replaced by a copy built with the array in it)."""
+  cfg = copy.deepcopy(cfg)
+  for path, value in values.items():
+    if path not in SCALARS:
+      raise ValueError(f"{path!r} cannot vary inside a group; valid: {SCALARS} (use separate groups)")
+    section, field = path.split(".")
+    with cfg.unlocked():
+      cfg[section] = ml_collections.ConfigDict({**cfg[section].to_dict(), field: value})
+  return cfg
+
+
+def _variants(seeds: Sequence[int], scalars: Mapping[str, Sequence[float]]) -> list[dict]:
+  lengths = {len(v) for v in scalars.values()}
+  if len(lengths) > 1:
+    raise ValueError(f"every scalar needs one value per variant, got lengths {sorted(lengths)}")
+  num = lengths.pop() if lengths else 1
+  return [{"seed": int(s), **{p: float(v[i]) for p, v in scalars.items()}} for i in range(num) for s in seeds]
+
+
+def make_group_train(tr: train.Trainer, scalar_paths: Sequence[str], max_traces: int | None = None):
+  """Jitted ``train_all(key_init_K, scalars_KxP, data, key_data_K, key_train_K) -> (params_K, loss_KxC)``:
+  initialisation and every step of K models in one graph (``vmap`` over models, ``lax.scan`` over calls of
+  ``steps_per_call`` steps). Model k is the computation ``train.make_run_steps`` does for its keys and
+  scalars; ``params_K`` are the evaluation weights, ``loss_KxC`` the loss averaged over each call."""
+  num_calls = tr.total_steps // tr.cfg.train.steps_per_call
+
+  def one(key_init, scalars, data, key_data, key_train):
+    tr_v = dataclasses.replace(tr, cfg=with_scalars(tr.cfg, dict(zip(scalar_paths, scalars))))
+    step = train.make_train_step(tr_v)
+    params = policy_net.init_params(tr.net, key_init, tr.info["obs_dim"])
+    state = train.TrainState(step=jnp.zeros((), jnp.int32), params=params, ema_params=params,
+                             opt_state=tr.tx.init(params))
+
+    def body(state, _):
+      batch = train.batch_for_step(tr_v, data, key_data, state.step)
+      return step(state, batch, jax.random.fold_in(key_train, state.step))
+
+    def call(state, _):
+      state, metrics = jax.lax.scan(body, state, None, length=tr.cfg.train.steps_per_call)
+      return state, jnp.mean(metrics["loss"])
+
+    state, loss_C = jax.lax.scan(call, state, None, length=num_calls)
+    return train.eval_params(tr.cfg, state), loss_C
+
+  if max_traces is not None:
+    one = chex.assert_max_traces(one, n=max_traces)
+  return jax.jit(jax.vmap(one, in_axes=(0, 0, None, 0, 0)))
+
+
+def train_group(cfg: ml_collections.ConfigDict, seeds: Sequence[int] = (0, 1, 2),
+                scalars: Mapping[str, Sequence[float]] | None = None, name: str = "") -> Trained:
+  """Train every (variant, seed) of one architecture in one compiled graph; see the module docstring."""
+  scalars = dict(scalars or {})
+  variants = _variants(seeds, scalars)
+  t0 = time.perf_counter()
+  tr = train.make_trainer(cfg)
+  keys = [train.keys(ml_collections.ConfigDict({"seed": v["seed"]})) for v in variants]
+  keys_K = {purpose: jnp.stack([k[purpose] for k in keys]) for purpose in ("init", "data", "train")}
+  scalars_KxP = jnp.asarray([[v[p] for p in scalars] for v in variants], jnp.float32).reshape(
+      len(variants), len(scalars))
+  params_K, loss_KxC = jax.block_until_ready(make_group_train(tr, tuple(scalars))(
+      keys_K["init"], scalars_KxP, tr.train_data, keys_K["data"], keys_K["train"]))
+  pol = policy.from_config(cfg, tr.stats, tr.info["action_dim"])
+  return Trained(name or cfg.run.exp, cfg, tr, pol, params_K, variants, np.asarray(loss_KxC).T,
+                 {"train_s": time.perf_counter() - t0})
+
+
+def _group_act_fn(groups: Sequence[Trained], episodes: int) -> evaluate.ActFn:
+  """The policy of a study's env batch: rows [offset_g, offset_g + K_g * E) belong to group g, model by
+  model; each group's models run ``vmap``ped on their (K_g, E, To, O) slice with the round's key."""
+  acts = [evaluate.policy_act_fn(g.policy) for g in groups]
+  sizes = [len(g.variants) * episodes for g in groups]
+
+  def act(params_by_group, hist_NxTxO, key):
+    out, start = [], 0
+    for act_g, params_K, size in zip(acts, params_by_group, sizes):
+      hist_KxExTxO = hist_NxTxO[start:start + size].reshape((-1, episodes) + hist_NxTxO.shape[1:])
+      act_KxExTaxA = jax.vmap(act_g, in_axes=(0, 0, None))(params_K, hist_KxExTxO, key)
+      out.append(act_KxExTaxA.reshape((size,) + act_KxExTaxA.shape[2:]))
+      start += size
+    return jnp.concatenate(out)
+
+  return act
+
+
+def evaluate_groups(groups: Sequence[Trained], num_episodes: int, key: jax.Array,
+                    seed_start: int | None = None, init_Ex5: np.ndarray | None = None,
+                    max_steps: int | None = None, record: bool = False):
+  """Every model of every group on the same episodes (Diffusion Policy's test seeds from ``seed_start``,
+  or the given initial states), in one graph. Groups must share the env, observation keys and horizons.
+
+  Returns (per group: per model a dict of per-episode numpy results; with ``record``, per group the
+  trace's ``state`` as (K, E, T, 5); timings)."""
+  g0 = groups[0]
+  for g in groups[1:]:
+    p, q = g.policy, g0.policy
+    if (p.obs_keys, p.obs_horizon, p.n_action_steps) != (q.obs_keys, q.obs_horizon, q.n_action_steps):
+      raise ValueError(f"group {g.name!r} observes or executes differently from {g0.name!r}")
+  if init_Ex5 is None:
+    seed_start = g0.cfg.eval.seed_start if seed_start is None else seed_start
+    init_Ex5 = evaluate.initial_states(num_episodes, seed_start)
+  init_Ex5 = np.asarray(init_Ex5, np.float32)
+  episodes = len(init_Ex5)
+  sizes = [len(g.variants) for g in groups]
+  init_Nx5 = jnp.asarray(np.tile(init_Ex5, (sum(sizes), 1)))
+  max_steps = max_steps or g0.cfg.eval.max_steps
+  rollout = evaluate.make_rollout(evaluate.make_env(g0.cfg), _group_act_fn(groups, episodes),
+                                  g0.policy.obs_vector, g0.policy.obs_horizon, g0.policy.n_action_steps,
+                                  max_steps, record=len(init_Nx5) if record else 0)
+  params = [g.params_K for g in groups]
+  t0 = time.perf_counter()
+  compiled = jax.jit(rollout).lower(params, init_Nx5, key).compile()
+  t1 = time.perf_counter()
+  results, trace = jax.device_get(jax.block_until_ready(compiled(params, init_Nx5, key)))
+  t2 = time.perf_counter()
+  per_group, traces, start = [], [], 0
+  for k in sizes:
+    rows = slice(start * episodes, (start + k) * episodes)
+    per_group.append([{n: np.asarray(v[rows]).reshape(k, episodes)[i] for n, v in results.items()}
+                      for i in range(k)])
+    if record:  # trace["state"] is (T, N, 5)
+      state_NxTx5 = np.moveaxis(np.asarray(trace["state"][:, rows]), 0, 1)
+      traces.append(state_NxTx5.reshape(k, episodes, max_steps, -1))
+    start += k
+  return per_group, traces, {"compile_s": t1 - t0, "run_s": t2 - t1}
+
+
+def seed_interval(x_S: Sequence[float]) -> tuple[float, float]:
+  """95% Student-t interval of the mean over seeds (NaN with one seed)."""
+  x = np.asarray(x_S, np.float64)
+  n = len(x)
+  if n < 2:
+    return float("nan"), float("nan")
+  t = _T975[max(d for d in _T975 if d <= n - 1)] if n - 1 <= 30 else 1.96
+  half = t * float(x.std(ddof=1)) / math.sqrt(n)
+  return float(x.mean()) - half, float(x.mean()) + half
+
+
+def seed_stats(name: str, per_seed: Sequence[float]) -> dict:
+  """``name``: mean over seeds, ``name_per_seed``, ``name_ci95`` (95% t-interval across seeds)."""
+  per_seed = [float(x) for x in per_seed]
+  return {name: float(np.mean(per_seed)), f"{name}_per_seed": per_seed,
+          f"{name}_ci95": seed_interval(per_seed)}
+
+
+def by_variant(group: Trained, per_model: Sequence) -> dict[tuple, list[tuple[dict, object]]]:
+  """Per-model items of a group gathered by variant (its scalars, in order): {scalars: [(variant, item)]}."""
+  out: dict[tuple, list] = {}
+  for v, item in zip(group.variants, per_model):
+    out.setdefault(tuple((p, v[p]) for p in v if p != "seed"), []).append((v, item))
+  return out
+
+
+def table(groups: Sequence[Trained], per_group, metrics: Sequence[str] = ("success", "max_reward")
+          ) -> list[dict]:
+  """One row per (group, variant): per metric ``seed_stats`` of the per-seed means and a 95% interval
+  pooling every episode of every seed (``<m>_pooled_ci95``)."""
+  rows = []
+  for g, results in zip(groups, per_group):
+    for scal, members in by_variant(g, results).items():
+      row = {"group": g.name, **dict(scal), "seeds": [v["seed"] for v, _ in members],
+             "episodes": int(len(members[0][1]["success"]))}
+      for m in metrics:
+        row.update(seed_stats(m, [np.mean(res[m]) for _, res in members]))
+        row[f"{m}_pooled_ci95"] = evaluate.confidence_interval(np.concatenate([res[m] for _, res in members]))
+      rows.append(row)
+  return rows
+
+
+def format_table(rows: Sequence[dict], metric: str = "success", label: str = "group") -> str:
+  lines = [f"{label:>24s} {metric:>8s} {'95% CI over seeds':>19s} {'pooled 95% CI':>15s} {'seeds':>5s} "
+           f"{'episodes':>8s}"]
+  for r in rows:
+    lo, hi = r[f"{metric}_ci95"]
+    plo, phi = r[f"{metric}_pooled_ci95"]
+    lines.append(f"{str(r.get(label, r['group'])):>24s} {r[metric]:8.3f} [{lo:7.3f}, {hi:7.3f}] "
+                 f"[{plo:.3f}, {phi:.3f}] {len(r['seeds']):5d} {r['episodes']:8d}")
+  return "\n".join(lines)
+
+
+# What the notebooks run: EJAX_NOTEBOOK_SIZE=smoke (default: the experiments' smoke variants, seconds on
+# a CPU, what the tests execute) or full (the paper's settings; a GPU job). EJAX_NOTEBOOK_PUSHT_SET adds
+# overrides to every PushT config ("a=b c=d"; "--set" tokens are ignored, so $PUSHT_HDF5 of
+# benchmarks/device_env.sh can be passed as is); EJAX_NOTEBOOK_EPOCHS sets the PushT epochs at full size.
+SIZES = {
+    "smoke": {"variant": "smoke", "seeds": (0, 1), "episodes": 4, "overrides": ()},
+    "full": {"variant": "default", "seeds": (0, 1, 2), "episodes": 500,
+             "overrides": ("model.compute_dtype=bfloat16", "eval.record_episodes=0")},
+}
+FULL_EPOCHS = 300  # the PushT score peaks at epochs 200-400 (benchmarks/RESULTS.md, issue 5)
+
+
+def notebook_settings(environ: Mapping[str, str] | None = None) -> dict:
+  environ = os.environ if environ is None else environ
+  size = environ.get("EJAX_NOTEBOOK_SIZE", "smoke")
+  if size not in SIZES:
+    raise ValueError(f"EJAX_NOTEBOOK_SIZE={size!r}; valid: {', '.join(SIZES)}")
+  pusht = [t for t in shlex.split(environ.get("EJAX_NOTEBOOK_PUSHT_SET", "")) if t != "--set"]
+  if size == "full":
+    pusht = [f"train.num_epochs={int(environ.get('EJAX_NOTEBOOK_EPOCHS', FULL_EPOCHS))}"] + pusht
+  return dict(SIZES[size], size=size, pusht_overrides=tuple(pusht))
+
+
+def load_config(exp: str, settings: Mapping, overrides: Sequence[str] = ()) -> ml_collections.ConfigDict:
+  """``exp`` at the settings' size with its overrides (the PushT ones only for PushT), then ``overrides``."""
+  extra = list(settings["overrides"]) + (list(settings["pusht_overrides"]) if exp.startswith("pusht") else [])
+  return config.apply_overrides(config.load(f"{exp}:{settings['variant']}"), extra + list(overrides))
+
+
+def caption(groups: Sequence[Trained], seeds: Sequence[int], episodes: int) -> str:
+  """Where a figure's numbers come from: card, batch size, commit, seeds x episodes."""
+  batches = "/".join(str(b) for b in sorted({g.cfg.train.batch_size for g in groups}))
+  return (f"{report.device_name()}, batch {batches}, commit {report.git_commit()}, "
+          f"{len(seeds)} seeds x {episodes} episodes")
+
+
+def plot_rows(ax, rows: Sequence[dict], label: str, metric: str = "success", title: str = ""):
+  """Bars of ``metric`` per row (mean over seeds, 95% t-interval across seeds), the seeds as dots."""
+  x = np.arange(len(rows))
+  means = np.array([r[metric] for r in rows])
+  lo = np.array([r[f"{metric}_ci95"][0] for r in rows])
+  hi = np.array([r[f"{metric}_ci95"][1] for r in rows])
+  err = np.nan_to_num(np.stack([means - lo, hi - means]))
+  ax.bar(x, means, yerr=err, capsize=4, color="#8fb3d9", edgecolor="#2c5d8f")
+  for i, r in enumerate(rows):
+    ax.plot(np.full(len(r[f"{metric}_per_seed"]), i), r[f"{metric}_per_seed"], "k.", ms=4)
+  ax.set_xticks(x, [str(r.get(label, r["group"])) for r in rows])
+  ax.set_ylabel(f"{metric} (mean over seeds, 95% CI)")
+  ax.set_title(title, fontsize=8)
+  return ax

@@ -1,0 +1,169 @@
+"""ejax.sweep: seeds x variants in one graph equal separate runs; every group evaluated in one graph equals
+each group evaluated alone; the tables' statistics; the notebooks' size settings."""
+
+import math
+
+import chex
+import flax.struct
+import jax
+import jax.numpy as jnp
+import ml_collections
+import numpy as np
+import pytest
+
+from ejax import config, evaluate, policy, sweep, train
+from ejax.data import normalize
+from ejax.model import policy_net
+
+
+def _without_key_bias(params):
+  def zero(path, x):
+    return 0.0 * x if jax.tree_util.keystr(path).endswith("['key']['bias']") else x
+  return jax.tree_util.tree_map_with_path(zero, params)
+
+
+def test_seeds_and_alphas_in_one_graph_equal_separate_runs():
+  """Model (alpha, seed) of the group is what ``train.make_run_steps`` computes with ``train.keys`` of that
+  seed and that alpha (the data is the group's, as in ``train.train`` with ``seed`` unchanged)."""
+  cfg = config.apply_overrides(config.load("bimodal:smoke"), ["train.num_steps=10"])
+  seeds, alphas = (0, 1), (1.0, 1.7)
+  tr = train.make_trainer(cfg)
+  variants = [(a, s) for a in alphas for s in seeds]
+  keys = [train.keys(config.apply_overrides(cfg, [f"seed={s}"])) for _, s in variants]
+  keys_K = {p: jnp.stack([k[p] for k in keys]) for p in ("init", "data", "train")}
+  scalars_Kx1 = jnp.asarray([[a] for a, _ in variants])
+  chex.clear_trace_counter()
+  group = sweep.make_group_train(tr, ("loss.alpha",), max_traces=1)
+  params_K, loss_KxC = group(keys_K["init"], scalars_Kx1, tr.train_data, keys_K["data"], keys_K["train"])
+
+  tr_alpha = train.make_trainer(config.apply_overrides(cfg, [f"loss.alpha={alphas[1]}"]))
+  run = train.make_run_steps(tr_alpha)
+  for k in (2, 3):  # the two seeds of alpha 1.7, one after the other as a training run does them
+    state = train.init_state(tr_alpha, keys[k]["init"])
+    losses = []
+    for _ in range(tr.total_steps // cfg.train.steps_per_call):
+      state, metrics = run(state, tr_alpha.train_data, keys[k]["data"], keys[k]["train"])
+      losses.append(float(metrics["loss"]))
+    model_k = jax.tree.map(lambda x, k=k: x[k], params_K)
+    # attention key biases have a zero gradient (softmax ignores a shift shared by all keys), so what they
+    # receive is rounding noise, which Adam scales up to lr-sized steps: they match nothing, by design
+    chex.assert_trees_all_close(_without_key_bias(model_k), _without_key_bias(train.eval_params(cfg, state)),
+                                rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(loss_KxC[k], losses, rtol=1e-5)
+  assert not np.allclose(loss_KxC[0], loss_KxC[2])  # alpha is used: same seed, other alpha, other loss
+  assert not np.allclose(loss_KxC[2], loss_KxC[3])  # seeds differ
+
+  swapped = group(keys_K["init"][::-1], scalars_Kx1[::-1], tr.train_data, keys_K["data"][::-1],
+                  keys_K["train"][::-1])  # no retrace (max_traces=1); model order follows the inputs
+  np.testing.assert_allclose(swapped[1][::-1], loss_KxC, rtol=1e-6)
+
+
+def test_only_shape_free_scalars_vary_inside_a_group():
+  cfg = config.load("bimodal:smoke")
+  assert sweep.with_scalars(cfg, {"loss.alpha": 1.5}).loss.alpha == 1.5 and cfg.loss.alpha == 1.0
+  with pytest.raises(ValueError, match="separate groups"):
+    sweep.with_scalars(cfg, {"model.head_width": 128})
+  with pytest.raises(ValueError, match="one value per variant"):
+    sweep.train_group(cfg, (0,), {"loss.alpha": (1.0, 2.0), "loss.num_samples": (2,)})
+
+
+@flax.struct.dataclass
+class _State:
+  obs: dict
+  reward: jax.Array
+  done: jax.Array
+  metrics: dict
+  info: dict
+
+
+class _DriftEnv:
+  """A stand-in for PushT with its observation and metric names: the agent moves half way to each action;
+  reward is closeness to the centre. Compiles in a second, so the evaluator's bookkeeping can be checked."""
+
+  def _state(self, pos_2, rest_3, max_reward, steps):
+    reward = jnp.exp(-jnp.linalg.norm(pos_2 - 256.0) / 100.0)
+    max_reward = jnp.maximum(max_reward, reward)
+    obs = {"state": jnp.concatenate([pos_2, rest_3]), "keypoint": pos_2 + jnp.arange(18.0).reshape(9, 2)}
+    metrics = {"max_reward": max_reward, "max_coverage": max_reward, "coverage": reward,
+               "nonfinite": jnp.zeros(())}
+    return _State(obs, reward, jnp.zeros((), bool), metrics, {"steps": steps})
+
+  def reset_to(self, init_5):
+    return self._state(init_5[:2], init_5[2:], jnp.zeros(()), jnp.zeros((), jnp.int32))
+
+  def step(self, s, action_2):
+    pos_2 = 0.5 * (s.obs["state"][:2] + action_2)
+    return self._state(pos_2, s.obs["state"][2:], s.metrics["max_reward"], s.info["steps"] + 1)
+
+
+def _untrained_group(name, overrides, num_models, key):
+  cfg = config.apply_overrides(config.load("pusht:smoke"), ["eval.max_steps=16"] + overrides)
+  rng = np.random.default_rng(0)
+  stats = {"obs": normalize.fit(rng.uniform(0, 512, (64, 20))),
+           "action": normalize.fit(rng.uniform(0, 512, (64, 2)))}
+  pol = policy.from_config(cfg, stats, 2)
+  keys = jax.random.split(key, num_models)
+  params_K = jax.vmap(lambda k: policy_net.init_params(pol.net, k, 20))(keys)
+  # a non-zero gate so that the energy noise reaches the actions (adaLN-Zero is noise-blind at init)
+  params_K = jax.tree.map(lambda x: x + 0.05 * jax.random.normal(key, x.shape), params_K)
+  variants = [{"seed": i} for i in range(num_models)]
+  return sweep.Trained(name, cfg, None, pol, params_K, variants, np.zeros((0, num_models)), {})
+
+
+def test_all_groups_in_one_graph_equal_each_group_alone(monkeypatch):
+  env = _DriftEnv()
+  monkeypatch.setattr(evaluate, "make_env", lambda cfg: env)
+  groups = [_untrained_group("a", [], 2, jax.random.key(1)),
+            _untrained_group("b", ["model.head_width=32", "model.head_depth=2"], 3, jax.random.key(2))]
+  key = jax.random.key(3)
+  together, _, _ = sweep.evaluate_groups(groups, 5, key)
+  assert [len(r) for r in together] == [2, 3]
+  g = groups[1]  # the second group's rows start after the first's: the slicing is what can go wrong
+  alone, _, _ = evaluate.evaluate_params(g.policy, env, g.params_K, 5, key, g.cfg.eval.max_steps)
+  for mine, ref in zip(together[1], alone):
+    for name in ("max_reward", "final_coverage", "length"):
+      np.testing.assert_allclose(mine[name], ref[name], rtol=1e-5, atol=1e-6)
+  assert not np.allclose(together[0][0]["final_coverage"], together[1][0]["final_coverage"])
+  # the probe's use: one initial state repeated, every step's state recorded per model
+  init_Ex5 = np.tile(evaluate.initial_states(1), (4, 1))
+  _, traces, _ = sweep.evaluate_groups(groups, 4, key, init_Ex5=init_Ex5, max_steps=16, record=True)
+  assert [t.shape for t in traces] == [(2, 4, 16, 5), (3, 4, 16, 5)]
+  assert len(np.unique(traces[1][0, :, -1, :2], axis=0)) == 4  # each rollout its own noise
+
+
+def _fake_group(name, variants, per_model):
+  return sweep.Trained(name, ml_collections.ConfigDict(), None, None, None, variants, None, {}), per_model
+
+
+def test_table_averages_each_variant_over_its_seeds():
+  variants = [{"seed": s, "loss.alpha": a} for a in (1.0, 2.0) for s in (0, 1, 2)]
+  success = [np.array(x, np.float32) for x in ([1, 0, 1, 1], [1, 1, 1, 1], [0, 0, 1, 1],
+                                                  [0, 0, 0, 0], [0, 0, 0, 1], [1, 0, 0, 0])]
+  results = [{"success": s, "max_reward": 0.5 * s + 0.25} for s in success]
+  group, per_model = _fake_group("g", variants, results)
+  rows = sweep.table([group], [per_model])
+  assert [(r["loss.alpha"], r["seeds"]) for r in rows] == [(1.0, [0, 1, 2]), (2.0, [0, 1, 2])]
+  assert rows[0]["success_per_seed"] == [0.75, 1.0, 0.5] and rows[0]["success"] == pytest.approx(0.75)
+  assert rows[1]["success"] == pytest.approx(1 / 6)
+  half = 4.303 * np.std([0.75, 1.0, 0.5], ddof=1) / math.sqrt(3)  # t(0.975, 2 dof)
+  np.testing.assert_allclose(rows[0]["success_ci95"], (0.75 - half, 0.75 + half), rtol=1e-4)
+  assert rows[0]["success_pooled_ci95"] == evaluate.confidence_interval(np.concatenate(success[:3]))
+  assert rows[0]["episodes"] == 4 and "0.750" in sweep.format_table(rows, label="loss.alpha")
+  assert all(math.isnan(x) for x in sweep.seed_interval([0.5]))
+
+
+def test_notebook_settings_from_the_environment():
+  smoke = sweep.notebook_settings({})
+  assert smoke["size"] == "smoke" and smoke["variant"] == "smoke" and smoke["pusht_overrides"] == ()
+  full = sweep.notebook_settings({"EJAX_NOTEBOOK_SIZE": "full", "EJAX_NOTEBOOK_EPOCHS": "50",
+                                  "EJAX_NOTEBOOK_PUSHT_SET": "--set data.format=robomimic_hdf5 --set "
+                                                             "data.action_key=actions"})
+  assert len(full["seeds"]) >= 3 and full["episodes"] >= 500
+  assert full["pusht_overrides"] == ("train.num_epochs=50", "data.format=robomimic_hdf5",
+                                     "data.action_key=actions")
+  cfg = sweep.load_config("pusht", full)
+  assert (cfg.train.num_epochs, cfg.data.format) == (50, "robomimic_hdf5")
+  assert cfg.model.compute_dtype == "bfloat16"
+  assert sweep.load_config("bimodal", full).data.format == "synthetic_bimodal"  # PushT overrides only
+  with pytest.raises(ValueError, match="smoke, full"):
+    sweep.notebook_settings({"EJAX_NOTEBOOK_SIZE": "huge"})

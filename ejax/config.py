@@ -115,4 +115,5 @@ def _flatten(d: dict, prefix: str = "") -> dict:
 
 
 def _norm(v):
-  return list(v) if isinstance(v, tuple) else v
+  """Tuples (at any depth) as lists: a config read back from JSON holds lists."""
+  return [_norm(x) for x in v] if isinstance(v, (tuple, list)) else v

@@ -19,8 +19,20 @@ def build(data_cfg: ml_collections.ConfigDict, seed: int = 0):
   if not pathlib.Path(data_cfg.path).exists():
     from ejax.data import download  # says where it looked and how to fetch the data
     raise errors.DataError(data_cfg.path, download.missing_data_message(data_cfg.path))
+  if data_cfg.get("image_key", ""):
+    from ejax.data import images  # frames beside the low-dim features, on the device
+    return images.build(data_cfg)
   from ejax.data import lowdim  # the real-data readers (zarr, Robomimic HDF5)
   return lowdim.build(data_cfg)
+
+
+def gather(data, idx_B, obs_horizon: int) -> dict:
+  """One batch of windows, in the graph: {"obs", "action"} (+ "image" (B, To, H, W, C) in [0, 1] for
+  image data)."""
+  from ejax.data import images
+  if isinstance(data, images.ImageWindowData):
+    return images.gather(data, idx_B, obs_horizon)
+  return windows.gather(data, idx_B, obs_horizon)
 
 
 def _bimodal(data_cfg, seed):

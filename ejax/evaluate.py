@@ -57,20 +57,22 @@ def make_rollout(env, act_fn: ActFn, obs_fn: Callable, obs_horizon: int, n_actio
                  max_steps: int, record: int = 0):
   """Returns ``rollout(params, init_states_Nx5, key) -> (results, trace)``, pure and jittable.
 
-  ``obs_fn(env_obs_batched) -> (N, O)``; ``record`` > 0 keeps every step's ``obs["state"]``, action and
-  reward of the first ``record`` episodes in ``trace`` (for videos and MCAP logs)."""
+  ``obs_fn(env_obs_batched) -> (N, O)``, or a pytree of (N, ...) arrays (frames + low-dim); ``record``
+  > 0 keeps every step's ``obs["state"]``, action and reward of the first ``record`` episodes in
+  ``trace`` (for videos and MCAP logs)."""
   num_rounds = math.ceil(max_steps / n_action_steps)
   step_v = jax.vmap(env.step)
 
   def rollout(params, init_states_Nx5, key):
     state = jax.vmap(env.reset_to)(init_states_Nx5)
-    obs_NxO = obs_fn(state.obs)
-    hist_NxTxO = jnp.repeat(obs_NxO[:, None], obs_horizon, axis=1)  # DP pads history with the first obs
+    # DP pads the history with the first observation; a pytree for image policies (frames + low-dim)
+    hist_NxTxO = jax.tree.map(lambda x: jnp.repeat(x[:, None], obs_horizon, axis=1), obs_fn(state.obs))
 
     def env_step(carry, act_Nx2):
       state, hist = carry
       state = step_v(state, act_Nx2)
-      hist = jnp.concatenate([hist[:, 1:], obs_fn(state.obs)[:, None]], axis=1)
+      hist = jax.tree.map(lambda h, o: jnp.concatenate([h[:, 1:], o[:, None]], axis=1), hist,
+                          obs_fn(state.obs))
       out = {}
       if record:
         out = {"state": state.obs["state"][:record], "action": act_Nx2[:record],

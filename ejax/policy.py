@@ -31,15 +31,28 @@ class Policy:
   horizon: int
   n_action_steps: int
   noise_scale: float = 1.0
+  image_key: str = ""   # env observation holding the uint8 frame (PushT: "pixels"); "": low-dim policy
 
-  def obs_vector(self, env_obs: dict, batch_ndim: int = 1) -> jax.Array:
-    """Env observation dict (leading batch axes) -> (..., O) features in env units."""
-    return obs_spec.select(env_obs, self.obs_keys, batch_ndim=batch_ndim)
+  def obs_vector(self, env_obs: dict, batch_ndim: int = 1):
+    """Env observation dict (leading batch axes) -> (..., O) features in env units; for an image policy
+    ``{"lowdim": (..., O), "image": (..., H, W, C) uint8}``."""
+    lowdim = obs_spec.select(env_obs, self.obs_keys, batch_ndim=batch_ndim)
+    if not self.image_key:
+      return lowdim
+    if self.image_key not in env_obs:
+      raise KeyError(f"the image policy reads env observation {self.image_key!r}; the env gives "
+                     f"{sorted(env_obs)} (make it with pixels=True)")
+    return {"lowdim": lowdim, "image": env_obs[self.image_key]}
 
   def sample_chunk(self, params, obs_hist_BxTxO: jax.Array, key: jax.Array, num_samples: int = 1
                    ) -> jax.Array:
     """(B, To, O) env units -> (num_samples, B, H, A) env units; one transformer pass (any head)."""
-    obs_n = normalize.normalize(obs_hist_BxTxO, self.stats["obs"])
+    if isinstance(obs_hist_BxTxO, dict):  # frames: uint8 -> [0, 1], centre crop, as in evaluation
+      image = obs_hist_BxTxO["image"].astype(jnp.float32) / 255.0
+      obs_n = policy_net.crop_images(self.net, {
+          "lowdim": normalize.normalize(obs_hist_BxTxO["lowdim"], self.stats["obs"]), "image": image})
+    else:
+      obs_n = normalize.normalize(obs_hist_BxTxO, self.stats["obs"])
     act_n = policy_net.sample(self.net, params, obs_n, key, num_samples, self.noise_dist, self.noise_scale)
     return normalize.unnormalize(act_n, self.stats["action"])
 
@@ -52,8 +65,20 @@ class Policy:
 def from_config(cfg: ml_collections.ConfigDict, stats: dict, action_dim: int) -> Policy:
   net = policy_net.build(cfg.model, action_dim, cfg.data.obs_horizon, cfg.data.horizon)
   stats = jax.tree.map(jnp.asarray, stats)
+  image_key = cfg.eval.get("image_key", "pixels") if cfg.data.get("image_key", "") else ""
   return Policy(net, tuple(cfg.data.obs_keys), stats, cfg.model.noise_dist, cfg.data.obs_horizon,
-                cfg.data.horizon, cfg.data.n_action_steps)
+                cfg.data.horizon, cfg.data.n_action_steps, image_key=image_key)
+
+
+def untrained(cfg: ml_collections.ConfigDict, env, key: jax.Array) -> tuple[Policy, dict]:
+  """(policy, random params) of ``cfg``'s architecture for ``env``, with stats that map PushT's 512-px
+  workspace to [-1, 1]: what throughput benchmarks time (the cost does not depend on the weights)."""
+  zeros = {k: jnp.zeros((1,) + tuple(shape)) for k, shape in env.observation_shapes.items()}
+  obs_dim = int(obs_spec.select(zeros, tuple(cfg.data.obs_keys)).shape[-1])
+  lin = {"scale": jnp.full(obs_dim, 2 / 512), "offset": jnp.full(obs_dim, -1.0)}
+  stats = {"obs": lin, "action": {k: v[:env.action_size] for k, v in lin.items()}}
+  pol = from_config(cfg, stats, env.action_size)
+  return pol, policy_net.init_params(pol.net, key, obs_dim)
 
 
 def load(workdir: str | pathlib.Path, step: int | None = None, use_ema: bool | None = None

@@ -109,16 +109,25 @@ def init_state(tr: Trainer, key: jax.Array) -> TrainState:
   return sharding.put(_local_state(tr, key), state_shardings(tr))
 
 
-def loss_fn(net: policy_net.PolicyNet, cfg, params, batch: dict, key: jax.Array):
+def model_obs(net: policy_net.PolicyNet, batch: dict, key_aug: jax.Array | None = None):
+  """The network's input: the low-dim history, or for image data the frames beside it, cropped at
+  random with ``key_aug`` (training augmentation) or at the centre without (validation)."""
+  if "image" not in batch:
+    return batch["obs"]
+  return policy_net.crop_images(net, {"lowdim": batch["obs"], "image": batch["image"]}, key_aug)
+
+
+def loss_fn(net: policy_net.PolicyNet, cfg, params, batch: dict, key: jax.Array, augment: bool = True):
   key_noise, key_drop = jax.random.split(key)
+  obs = model_obs(net, batch, jax.random.fold_in(key, 2) if augment else None)
   if cfg.model.head == "diffusion":
     # no sample_mse: a sample would cost the whole denoising chain in every step
-    loss = policy_net.diffusion_loss(net, params, batch["obs"], batch["action"], key_noise,
+    loss = policy_net.diffusion_loss(net, params, obs, batch["action"], key_noise,
                                      deterministic=cfg.model.dropout == 0, rngs={"dropout": key_drop})
     return loss, {"eps_mse": loss}
   num = cfg.loss.num_samples if cfg.model.head == "energy" else 1
   noise = policy_net.draw_noise(net, key_noise, num, batch["obs"].shape[0], cfg.model.noise_dist)
-  samples_MxBxHxA = net.apply({"params": params}, batch["obs"], noise, deterministic=cfg.model.dropout == 0,
+  samples_MxBxHxA = net.apply({"params": params}, obs, noise, deterministic=cfg.model.dropout == 0,
                               rngs={"dropout": key_drop})
   sample_mse = losses.mse(samples_MxBxHxA[0], batch["action"])
   if cfg.model.head == "energy":
@@ -151,7 +160,7 @@ def batch_for_step(tr: Trainer, data: windows.WindowData, key_data: jax.Array, s
                                 step % tr.steps_per_epoch, tr.cfg.train.batch_size)
   # the one line that makes the step data-parallel: XLA partitions everything downstream of the batch
   # over ``data`` and all-reduces the gradients
-  return jax.lax.with_sharding_constraint(windows.gather(data, idx_B, tr.cfg.data.obs_horizon),
+  return jax.lax.with_sharding_constraint(datasets.gather(data, idx_B, tr.cfg.data.obs_horizon),
                                           sharding.batch_sharding(tr.mesh))
 
 
@@ -178,8 +187,8 @@ def make_val_loss(tr: Trainer):
   """Loss of the evaluation weights on (up to one batch of) validation windows, fixed noise."""
   def val(params, data, key):
     num = min(data.num_windows, tr.cfg.train.batch_size)
-    batch = windows.gather(data, jnp.arange(num), tr.cfg.data.obs_horizon)
-    loss, aux = loss_fn(tr.net, tr.cfg, params, batch, key)
+    batch = datasets.gather(data, jnp.arange(num), tr.cfg.data.obs_horizon)
+    loss, aux = loss_fn(tr.net, tr.cfg, params, batch, key, augment=False)
     return {"loss": loss, **aux}
   return jax.jit(val, out_shardings=sharding.replicated(tr.mesh))
 

@@ -21,6 +21,7 @@ def base_config() -> ml_collections.ConfigDict:
   cfg.data.max_train_episodes = 0     # 0: all
   cfg.data.split_seed = 42
   cfg.data.filter_key = ""
+  cfg.data.image_key = ""             # image policies: the frames' data key (PushT zarr: "img")
 
   cfg.model = ml_collections.ConfigDict()
   cfg.model.width = 256               # DP-T's
@@ -41,6 +42,10 @@ def base_config() -> ml_collections.ConfigDict:
   cfg.model.diffusion_steps = 100     # diffusion head: DDPM training timesteps (DP's PushT configs)
   cfg.model.inference = "ddim"        # diffusion head sampler: ddim | ddpm
   cfg.model.inference_steps = 10      # diffusion head: denoising steps at inference (ddpm: 100 as DP)
+  cfg.model.image_crop = ()           # image policies: (h, w) random crop in training, centre crop in eval
+  cfg.model.image_features = 64       # ResNet-18 output features per frame
+  cfg.model.image_keypoints = 32      # spatial-softmax keypoints
+  cfg.model.image_stages = ((64, 1), (128, 2), (256, 2), (512, 2))  # ResNet-18 (channels, stride)
 
   cfg.loss = ml_collections.ConfigDict()
   cfg.loss.alpha = 1.0
@@ -87,6 +92,7 @@ def base_config() -> ml_collections.ConfigDict:
   cfg.eval.best_k = 3                 # best-k checkpoints kept by score; the protocol averages them
   cfg.eval.record_episodes = 4        # episodes of the final evaluation saved as MP4 + MCAP
   cfg.eval.seed = 0                   # policy noise
+  cfg.eval.image_key = "pixels"       # image policies: the env observation holding the frame
 
   cfg.run = ml_collections.ConfigDict()
   cfg.run.workdir = ""                # default: runs/<exp>-<variant>

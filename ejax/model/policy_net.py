@@ -5,6 +5,10 @@ tokens = [encoder(obs_1..To) ; action_token_1..H] + position embeddings -> trans
 head turns each (z_t, noise) pair into one action sample, so S samples of a whole H-step chunk cost
 one transformer pass plus S cheap head passes, all in one graph.
 
+Observations are an array (B, To, O) of low-dim features, or, for image policies (``image_crop`` set),
+a dict ``{"lowdim": (B, To, O), "image": (B, To, h, w, C) float in [0, 1]}`` of frames already cropped
+to ``image_crop`` (``crop_images``: random for training, centre for evaluation).
+
 Heads: ``energy`` (the paper), ``mse`` (deterministic regression) and ``diffusion`` (the Diffusion
 Policy baseline: a per-step epsilon denoiser on z_t, K denoising steps of the head after one transformer
 pass; ``ejax.model.diffusion_head``). ``sample`` draws chunks from any of them.
@@ -21,7 +25,7 @@ import jax
 import jax.numpy as jnp
 import ml_collections
 
-from ejax.model import diffusion_head, encoders, energy_head, transformer
+from ejax.model import diffusion_head, encoders, energy_head, resnet, transformer
 
 HEADS = ("energy", "mse", "diffusion")
 
@@ -47,13 +51,21 @@ class PolicyNet(nn.Module):
   diffusion_steps: int = 100   # T, DDPM training timesteps (diffusion head)
   inference: str = "ddim"      # ddim | ddpm (diffusion head sampler)
   inference_steps: int = 10    # K denoising steps at inference (diffusion head)
+  image_crop: tuple[int, ...] = ()  # (h, w): an image policy on frames cropped to this size; (): low-dim
+  image_features: int = 64     # ResNet output features per frame
+  image_keypoints: int = 32    # spatial-softmax keypoints
+  image_stages: tuple = resnet.STAGES
 
   def setup(self):
     if self.head not in HEADS:
       raise ValueError(f"unknown head {self.head!r}; valid: {HEADS}")
     if self.head == "diffusion" and self.inference not in diffusion_head.INFERENCE:
       raise ValueError(f"unknown diffusion inference {self.inference!r}; valid: {diffusion_head.INFERENCE}")
-    self.encoder = encoders.LowDimEncoder(self.width, tuple(self.encoder_hidden), self.dtype)
+    if self.image_crop:
+      self.encoder = encoders.ImageEncoder(self.width, self.image_features, self.image_keypoints,
+                                           self.image_stages, self.dtype)
+    else:
+      self.encoder = encoders.LowDimEncoder(self.width, tuple(self.encoder_hidden), self.dtype)
     init = nn.initializers.normal(0.02)
     self.action_tokens = self.param("action_tokens", init, (self.horizon, self.width))
     self.pos_emb = self.param("pos_emb", init, (self.obs_horizon + self.horizon, self.width))
@@ -71,10 +83,16 @@ class PolicyNet(nn.Module):
                                                     self.dtype)
 
   def encode(self, obs_BxTxO, deterministic: bool = True):
-    """Observation history -> z (B, H, D), one vector per action token."""
-    chex.assert_rank(obs_BxTxO, 3)
-    chex.assert_axis_dimension(obs_BxTxO, 1, self.obs_horizon)
-    batch = obs_BxTxO.shape[0]
+    """Observation history (array, or image dict) -> z (B, H, D), one vector per action token."""
+    lowdim_BxTxO = obs_BxTxO["lowdim"] if isinstance(obs_BxTxO, dict) else obs_BxTxO
+    chex.assert_rank(lowdim_BxTxO, 3)
+    chex.assert_axis_dimension(lowdim_BxTxO, 1, self.obs_horizon)
+    if self.image_crop:
+      if not isinstance(obs_BxTxO, dict):
+        raise ValueError("an image policy needs {'lowdim': ..., 'image': ...} observations")
+      chex.assert_shape(obs_BxTxO["image"], (lowdim_BxTxO.shape[0], self.obs_horizon,
+                                             *self.image_crop, None))
+    batch = lowdim_BxTxO.shape[0]
     obs_tok_BxTxD = self.encoder(obs_BxTxO)
     act_tok_BxHxD = jnp.broadcast_to(self.action_tokens, (batch, self.horizon, self.width))
     x_BxLxD = jnp.concatenate([obs_tok_BxTxD, act_tok_BxHxD], axis=1) + self.pos_emb
@@ -117,7 +135,11 @@ def build(model_cfg: ml_collections.ConfigDict, action_dim: int, obs_horizon: in
       noise_per_step=model_cfg.noise_per_step, dtype=jnp.dtype(model_cfg.compute_dtype),
       # .get: checkpoints written before the diffusion head have no such fields
       diffusion_steps=model_cfg.get("diffusion_steps", 100), inference=model_cfg.get("inference", "ddim"),
-      inference_steps=model_cfg.get("inference_steps", 10))
+      inference_steps=model_cfg.get("inference_steps", 10),
+      image_crop=tuple(model_cfg.get("image_crop", ())),
+      image_features=model_cfg.get("image_features", 64),
+      image_keypoints=model_cfg.get("image_keypoints", 32),
+      image_stages=tuple(map(tuple, model_cfg.get("image_stages", resnet.STAGES))))
 
 
 def draw_noise(net: PolicyNet, key: jax.Array, num_samples: int, batch: int, dist: str) -> jax.Array:
@@ -129,8 +151,35 @@ def draw_noise(net: PolicyNet, key: jax.Array, num_samples: int, batch: int, dis
   return jnp.broadcast_to(noise, (num_samples, batch, net.horizon, net.noise_dim))
 
 
+def batch_size(obs) -> int:
+  """B of an observation history, array or image dict."""
+  return (obs["lowdim"] if isinstance(obs, dict) else obs).shape[0]
+
+
+def example_obs(net: PolicyNet, obs_dim: int, batch: int = 1, image_channels: int = 3):
+  """Zeros shaped like the network's input: (B, To, O), or the image dict with cropped frames."""
+  lowdim_BxTxO = jnp.zeros((batch, net.obs_horizon, obs_dim))
+  if not net.image_crop:
+    return lowdim_BxTxO
+  return {"lowdim": lowdim_BxTxO,
+          "image": jnp.zeros((batch, net.obs_horizon, *net.image_crop, image_channels))}
+
+
+def crop_images(net: PolicyNet, obs, key: jax.Array | None = None):
+  """Frames (B, To, H, W, C) -> ``image_crop``: an independent random crop per frame with ``key``
+  (training augmentation), the centre crop without (evaluation). Low-dim observations pass through."""
+  if not isinstance(obs, dict):
+    return obs
+  img_BxTxHxWxC = obs["image"]
+  b, t = img_BxTxHxWxC.shape[:2]
+  frames = img_BxTxHxWxC.reshape((b * t,) + img_BxTxHxWxC.shape[2:])
+  frames = (resnet.center_crop(frames, net.image_crop) if key is None
+            else resnet.random_crop(key, frames, net.image_crop))
+  return dict(obs, image=frames.reshape((b, t) + frames.shape[1:]))
+
+
 def init_params(net: PolicyNet, key: jax.Array, obs_dim: int) -> dict:
-  obs_BxTxO = jnp.zeros((1, net.obs_horizon, obs_dim))
+  obs_BxTxO = example_obs(net, obs_dim)
   if net.head == "diffusion":
     return net.init(key, obs_BxTxO, jnp.zeros((1, 1, net.horizon, net.action_dim)),
                     timestep=jnp.zeros((), jnp.int32))["params"]
@@ -159,7 +208,7 @@ def sample(net: PolicyNet, params, obs_BxTxO, key: jax.Array, num_samples: int, 
   the encoder and the denoiser's z projections run once, then ``inference_steps`` denoiser passes in
   one ``lax.scan`` (``noise_scale`` is not used: the sampler's noise is the schedule's)."""
   if net.head != "diffusion":
-    noise = draw_noise(net, key, num_samples, obs_BxTxO.shape[0], noise_dist)
+    noise = draw_noise(net, key, num_samples, batch_size(obs_BxTxO), noise_dist)
     return net.apply({"params": params}, obs_BxTxO, noise_scale * noise)
   variables = {"params": params}
   z_BxHxD = net.apply(variables, obs_BxTxO, method=PolicyNet.encode)
@@ -168,7 +217,7 @@ def sample(net: PolicyNet, params, obs_BxTxO, key: jax.Array, num_samples: int, 
   def eps_fn(x_SxBxHxA, t):
     return net.apply(variables, ctx, x_SxBxHxA, t, method=PolicyNet.denoise)
 
-  shape = (num_samples, obs_BxTxO.shape[0], net.horizon, net.action_dim)
+  shape = (num_samples, batch_size(obs_BxTxO), net.horizon, net.action_dim)
   return diffusion_head.sample(eps_fn, schedule(net), key, shape, net.inference, net.inference_steps)
 
 

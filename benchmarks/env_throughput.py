@@ -6,7 +6,7 @@ Each batch: reset N envs (DP reset distribution), then one jitted scan of `--ste
 substeps each) with random absolute targets drawn inside the graph; the state is donated. Timed: compile
 (lower + compile of the rollout), then `--repeats` executions after a warm-up run; steps/s counts env steps
 (N * steps / seconds; x10 for physics substeps). Prints one JSON line per batch size and writes them all to
---out (default benchmarks/env_throughput.json).
+--out (default benchmarks/results/env_throughput.json).
 """
 
 from __future__ import annotations
@@ -97,7 +97,7 @@ def main(argv=None) -> list[dict]:
   parser.add_argument("--contact-bias", type=float, default=0.5, help="fraction of targets near the block")
   parser.add_argument("--solver-iterations", type=int, default=None)
   parser.add_argument("--ls-iterations", type=int, default=None)
-  parser.add_argument("--out", default="benchmarks/env_throughput.json")
+  parser.add_argument("--out", default="benchmarks/results/env_throughput.json")
   args = parser.parse_args(argv)
 
   env_kwargs = {"max_steps": args.steps}

@@ -1,6 +1,7 @@
 """Closed-loop evaluation throughput: PushT episodes x 300 steps with the policy in the loop, one graph.
 
     python benchmarks/eval_throughput.py [--episodes 1000 10000] [--set KEY=VALUE] [--out FILE]
+    python benchmarks/eval_throughput.py --exp pusht_image     # rendering + ResNet + policy + physics
 
 The same rollout as ``ejax.evaluate`` (re-plan every 8 steps, To = 2, H = 16), with random policy weights
 (the cost does not depend on them) and the DP test seeds. Reports compile time and wall time after
@@ -18,7 +19,6 @@ import jax.numpy as jnp
 import numpy as np
 
 from ejax import config, evaluate, policy, report
-from ejax.model import policy_net
 
 
 def main(argv=None) -> int:
@@ -27,16 +27,11 @@ def main(argv=None) -> int:
   p.add_argument("--set", dest="overrides", action="append", default=[])
   p.add_argument("--episodes", type=int, nargs="+", default=[1000, 10000])
   p.add_argument("--repeats", type=int, default=3)
-  p.add_argument("--out", default=None)
+  p.add_argument("--out", default="benchmarks/results/eval_throughput.json")
   args = p.parse_args(argv)
   cfg = config.apply_overrides(config.load(args.exp), args.overrides)
-  obs_dim, action_dim = 20, 2
-  # Stats that map the 512 px workspace to [-1, 1]: any fixed stats cost the same.
-  lin = {"scale": np.full(obs_dim, 2 / 512, np.float32), "offset": np.full(obs_dim, -1, np.float32)}
-  stats = {"obs": lin, "action": {k: v[:action_dim] for k, v in lin.items()}}
-  pol = policy.from_config(cfg, stats, action_dim)
-  params = policy_net.init_params(pol.net, jax.random.key(0), obs_dim)
-  env = evaluate.make_env(cfg)
+  env = evaluate.make_env(cfg)  # pusht_image: frames rendered in the graph, the ResNet in the loop
+  pol, params = policy.untrained(cfg, env, jax.random.key(0))
   rollout = evaluate.make_rollout(env, evaluate.policy_act_fn(pol), pol.obs_vector, pol.obs_horizon,
                                   pol.n_action_steps, cfg.eval.max_steps)
   rows = []

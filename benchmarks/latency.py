@@ -2,6 +2,7 @@
 
     python benchmarks/latency.py [--exp pusht] [--heads energy mse diffusion] [--calls 1000]
                                  [--dtypes float32 bfloat16] [--out FILE]
+    python benchmarks/latency.py --exp pusht_image --heads energy   # ResNet-18 on 2 frames + policy
 
 Median and p99 over ``calls`` device-synchronised calls after warm-up, per head and compute dtype, with the
 parameter count. Random weights: latency does not depend on their values. The diffusion head is measured
@@ -18,7 +19,7 @@ import time
 import jax
 import numpy as np
 
-from ejax import config, report
+from ejax import config, evaluate, policy, report
 from ejax.model import policy_net
 
 # the diffusion head's rows: DP's PushT sampler and the fast one
@@ -26,11 +27,14 @@ DIFFUSION_SAMPLERS = (["model.inference=ddpm", "model.inference_steps=100"],
                       ["model.inference=ddim", "model.inference_steps=10"])
 
 
-def measure(cfg, obs_dim: int, action_dim: int, calls: int) -> dict:
-  net = policy_net.build(cfg.model, action_dim, cfg.data.obs_horizon, cfg.data.horizon)
-  params = policy_net.init_params(net, jax.random.key(0), obs_dim)
+def measure(cfg, calls: int) -> dict:
+  """One row: the network's call on a normalised batch-1 history (frames too for an image policy)."""
+  pol, params = policy.untrained(cfg, evaluate.make_env(cfg), jax.random.key(0))
+  net, action_dim = pol.net, pol.net.action_dim
+  obs_dim = int(pol.stats["obs"]["scale"].shape[0])
   sample = jax.jit(policy_net.make_sampler(net, cfg.model.noise_dist), static_argnums=3)
-  obs = jax.random.normal(jax.random.key(1), (1, cfg.data.obs_horizon, obs_dim))
+  obs = jax.tree.map(lambda z: jax.random.uniform(jax.random.key(1), z.shape),
+                     policy_net.example_obs(net, obs_dim))
   keys = jax.random.split(jax.random.key(2), calls)
   for i in range(50):
     jax.block_until_ready(sample(params, obs, keys[i], 1))
@@ -54,10 +58,8 @@ def main(argv=None) -> int:
   p.add_argument("--set", dest="overrides", action="append", default=[])
   p.add_argument("--heads", nargs="+", default=["energy", "mse"], choices=policy_net.HEADS)
   p.add_argument("--dtypes", nargs="+", default=["float32", "bfloat16"])
-  p.add_argument("--obs-dim", type=int, default=20)
-  p.add_argument("--action-dim", type=int, default=2)
   p.add_argument("--calls", type=int, default=1000)
-  p.add_argument("--out", default=None)
+  p.add_argument("--out", default="benchmarks/results/latency.json")
   args = p.parse_args(argv)
   rows = []
   for head in args.heads:
@@ -65,7 +67,7 @@ def main(argv=None) -> int:
       for dtype in args.dtypes:
         cfg = config.apply_overrides(config.load(args.exp), args.overrides + [
             f"model.head={head}", f"model.compute_dtype={dtype}", *sampler])
-        rows.append(measure(cfg, args.obs_dim, args.action_dim, args.calls))
+        rows.append(measure(cfg, args.calls))
         r = rows[-1]
         print(f"{head:9s} {r['sampler']:9s} {dtype:9s} {r['params'] / 1e6:6.2f} M params: "
               f"median {r['median_ms']:.3f} ms, p99 {r['p99_ms']:.3f} ms", flush=True)

@@ -43,7 +43,7 @@ def main(argv=None) -> int:
   p.add_argument("--set", dest="overrides", action="append", default=[])
   p.add_argument("--dtypes", nargs="+", default=["float32", "bfloat16"])
   p.add_argument("--calls", type=int, default=20)
-  p.add_argument("--out", default=None)
+  p.add_argument("--out", default="benchmarks/results/train_throughput.json")
   args = p.parse_args(argv)
   rows = []
   for dtype in args.dtypes:

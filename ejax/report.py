@@ -39,6 +39,7 @@ def write_benchmark(path: str | None, rows: list[dict], script: str, argv: list[
   out = {"rows": rows, "device": device_name(), "commit": git_commit(),
          "command": f"python {script} " + " ".join(argv), **extra}
   if path:
+    pathlib.Path(path).parent.mkdir(parents=True, exist_ok=True)
     pathlib.Path(path).write_text(json.dumps(out, indent=2))
   return out
 

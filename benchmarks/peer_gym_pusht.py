@@ -1,0 +1,149 @@
+"""The peer: reference gym-pusht (pymunk, CPU) as a Gymnasium vector env, one worker process per CPU core,
+driven by the same policy on the accelerator; then ejax's evaluator on the same episodes, same machine.
+
+    python benchmarks/peer_gym_pusht.py [--ckpt RUN_DIR] [--episodes 1000] [--workers N] [--out FILE]
+
+Protocol of Diffusion Policy's PushT runner: DP's test seeds (100000, ...), ``--max-steps`` steps per
+episode, the policy re-planning every Ta = 8 steps from the last To = 2 observations. The peer runs the
+episodes in waves of ``--workers`` envs (one per worker, as DP's AsyncVectorEnv); each step of a wave
+is one vector-env step, each re-plan one batched policy call on the accelerator. gym-pusht observes
+``state`` (agent xy, block xy, angle); DP's 9 keypoints are computed from it on the accelerator
+(``envs.pusht.geometry.keypoints``, a few FLOPs), so both sides feed the policy identical features.
+Without ``--ckpt`` the policy has random weights (the cost does not depend on them).
+
+Timed (after a warm-up wave that also compiles the policy call): wall seconds for all episodes, and
+for ejax the rollout after compile. Reports episodes/s of each and their ratio. gym-pusht is a
+test-only dependency (``scripts/setup.sh`` installs it), never imported by the library.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ejax import config, evaluate, policy, report
+
+
+def make_vector_env(workers: int):
+  import gymnasium
+
+  def make():  # runs in the worker process
+    import gym_pusht  # noqa: F401  (registers gym_pusht/PushT-v0)
+
+    from envs.pusht import seeds  # NumPy only
+
+    class DPSeeds(gymnasium.Wrapper):
+      """reset(seed=s) starts from Diffusion Policy's RandomState(s) state, as ejax's evaluator does
+      (gym-pusht itself draws from gymnasium's PCG64)."""
+      def reset(self, *, seed=None, options=None):
+        return self.env.reset(seed=seed, options={"reset_to_state": seeds.initial_states([seed])[0]})
+
+    return DPSeeds(gymnasium.make("gym_pusht/PushT-v0", obs_type="state", max_episode_steps=1 << 30))
+  # spawn, not fork: a forked JAX process can deadlock
+  return gymnasium.vector.AsyncVectorEnv([make] * workers, context="spawn",
+                                         autoreset_mode=gymnasium.vector.AutoresetMode.DISABLED)
+
+
+def peer_act_fn(pol: policy.Policy):
+  """jit((params, state_hist NxTx5, key) -> (N, Ta, 2)): gym-pusht states -> the policy's features."""
+  from envs.pusht import geometry
+
+  def features(state_Nx5):
+    kp_Nx9x2 = jax.vmap(geometry.keypoints)(state_Nx5[:, 2:5])
+    return pol.obs_vector({"state": state_Nx5, "agent_pos": state_Nx5[:, :2], "keypoint": kp_Nx9x2})
+
+  def act(params, state_hist_NxTx5, key):
+    n, t = state_hist_NxTx5.shape[:2]
+    obs = features(state_hist_NxTx5.reshape(n * t, 5))
+    hist = obs.reshape((n, t) + obs.shape[1:])
+    return pol.executed(pol.sample_chunk(params, hist, key)[0])
+  return jax.jit(act)
+
+
+def run_peer(venv, act, params, seeds: list[int], max_steps: int, obs_horizon: int, n_action_steps: int,
+             key: jax.Array) -> dict:
+  """One wave: ``len(seeds)`` episodes in the vector env. -> per-episode max reward and success."""
+  state_Nx5, _ = venv.reset(seed=seeds)
+  hist = np.repeat(state_Nx5[:, None], obs_horizon, axis=1)
+  max_reward = np.zeros(len(seeds))
+  done = np.zeros(len(seeds), bool)
+  success = np.zeros(len(seeds), bool)
+  for t in range(0, max_steps, n_action_steps):
+    act_NxTaxA = np.asarray(act(params, jnp.asarray(hist, jnp.float32), jax.random.fold_in(key, t)))
+    for k in range(min(n_action_steps, max_steps - t)):
+      state_Nx5, reward, terminated, _, info = venv.step(act_NxTaxA[:, k])
+      max_reward = np.where(done, max_reward, np.maximum(max_reward, reward))
+      success |= ~done & np.asarray(info.get("is_success", terminated), bool)
+      done |= terminated
+      hist = np.concatenate([hist[:, 1:], state_Nx5[:, None]], axis=1)
+    if done.all():  # DP's runner stops a wave once every env is done
+      break
+  return {"max_reward": max_reward, "success": success.astype(np.float32)}
+
+
+def main(argv=None) -> int:
+  p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+  p.add_argument("--exp", default="pusht")
+  p.add_argument("--set", dest="overrides", action="append", default=[])
+  p.add_argument("--ckpt", default=None, help="a run directory; default: random weights")
+  p.add_argument("--episodes", type=int, default=1000)
+  p.add_argument("--workers", type=int, default=os.cpu_count())
+  p.add_argument("--max-steps", type=int, default=300)
+  p.add_argument("--out", default="benchmarks/results/peer_gym_pusht.json")
+  args = p.parse_args(argv)
+  cfg = config.apply_overrides(config.load(args.exp), args.overrides + [f"eval.max_steps={args.max_steps}"])
+  env = evaluate.make_env(cfg)
+  if args.ckpt:
+    pol, params, _ = policy.load(args.ckpt)
+  else:
+    pol, params = policy.untrained(cfg, env, jax.random.key(0))
+  seeds = list(range(cfg.eval.seed_start, cfg.eval.seed_start + args.episodes))
+  workers = min(args.workers, args.episodes)
+  waves = [seeds[i:i + workers] for i in range(0, len(seeds), workers)]
+  if len(waves[-1]) < workers:  # a vector env has a fixed size: pad the last wave with further seeds
+    waves[-1] = waves[-1] + list(range(seeds[-1] + 1, seeds[-1] + 1 + workers - len(waves[-1])))
+
+  act = peer_act_fn(pol)
+  venv = make_vector_env(workers)
+  key = jax.random.key(cfg.eval.seed)
+  try:
+    run_peer(venv, act, params, waves[0], min(args.max_steps, 2 * pol.n_action_steps), pol.obs_horizon,
+             pol.n_action_steps, key)  # warm-up: worker start-up, policy compile
+    t0 = time.perf_counter()
+    peer = [run_peer(venv, act, params, w, args.max_steps, pol.obs_horizon, pol.n_action_steps, key)
+            for w in waves]
+    peer_s = time.perf_counter() - t0
+  finally:
+    venv.close()
+  peer_results = {k: np.concatenate([r[k] for r in peer])[:args.episodes] for k in peer[0]}
+
+  params_1 = jax.tree.map(lambda x: x[None], params)
+  per_variant, _, timing = evaluate.evaluate_params(pol, env, params_1, args.episodes, key, args.max_steps,
+                                                    cfg.eval.seed_start)
+  ejax_s = timing["run_s"]
+  ours = evaluate.summarize(per_variant[0])
+  row = {"episodes": args.episodes, "max_steps": args.max_steps, "workers": workers,
+         "peer_wall_s": peer_s, "peer_episodes_per_s": args.episodes / peer_s,
+         "peer_score": float(peer_results["max_reward"].mean()),
+         "peer_success": float(peer_results["success"].mean()),
+         "ejax_wall_s": ejax_s, "ejax_compile_s": timing["compile_s"],
+         "ejax_episodes_per_s": args.episodes / ejax_s, "ejax_score": ours["score"],
+         "ejax_success": ours["success"]["mean"], "speedup": peer_s / ejax_s,
+         "policy": args.ckpt or "random weights", "compute_dtype": cfg.model.compute_dtype}
+  print(f"{args.episodes} episodes x {args.max_steps} steps: gym-pusht x {workers} workers {peer_s:.1f} s "
+        f"({row['peer_episodes_per_s']:.1f} episodes/s), ejax {ejax_s:.2f} s after a "
+        f"{timing['compile_s']:.1f} s compile ({row['ejax_episodes_per_s']:.0f} episodes/s): "
+        f"{row['speedup']:.1f}x", flush=True)
+  argv = sys.argv[1:] if argv is None else argv
+  report.write_benchmark(args.out, [row], "benchmarks/peer_gym_pusht.py", argv)
+  return 0
+
+
+if __name__ == "__main__":
+  sys.exit(main())

@@ -26,6 +26,26 @@ def test_roundtrip_synthetic(write_replay_zarr, tmp_path):
   assert ds.meta["env_args"]["converted_from"].endswith("replay.zarr")
 
 
+def test_frames_convert_to_compressed_uint8_and_feed_the_image_loader(write_replay_zarr, tmp_path):
+  """DP stores img as 0..255 floats; the HDF5 holds them as gzip'd uint8 the image loader reads."""
+  import h5py
+  import ml_collections
+
+  from ejax.data import images
+  rng = np.random.RandomState(1)
+  img = rng.randint(0, 256, size=(9, 12, 12, 3)).astype(np.float32)
+  data = {"img": img, "state": rng.normal(size=(9, 5)).astype(np.float32),
+          "action": rng.normal(size=(9, 2)).astype(np.float32)}
+  dst = tmp_path / "img.hdf5"
+  convert.convert(write_replay_zarr(data, [4, 9]), dst, ["img", "state"], "action")
+  with h5py.File(dst) as f:
+    assert f["data/demo_1/obs/img"].dtype == np.uint8 and f["data/demo_1/obs/img"].compression == "gzip"
+    assert f["data/demo_1/obs/img"].chunks == (5, 12, 12, 3)  # whole frames per chunk
+  cfg = ml_collections.ConfigDict({"format": "robomimic_hdf5", "path": str(dst), "image_key": "img",
+                                   "action_key": "actions", "filter_key": ""})
+  np.testing.assert_array_equal(images.read_frames(cfg, [1]), img[4:].astype(np.uint8))
+
+
 def test_roundtrip_pusht_lowdim(pusht_zarr, tmp_path):
   dst = tmp_path / "pusht.hdf5"
   assert convert.main([str(pusht_zarr), str(dst), "--obs-keys", "keypoint", "state", "--no-progress"]) == 0

@@ -173,7 +173,14 @@ def write(path: str | os.PathLike, ds: episodes_lib.Dataset, *, env_args: Mappin
         if "dones" not in ep:
           ep["dones"] = (np.arange(n) == n - 1).astype(np.int64)
         for key, arr in ep.items():
-          g.create_dataset(key, data=arr)  # "obs/x" creates the obs group on the way
+          # "obs/x" creates the obs group on the way. Frames (uint8 images) are gzip-compressed in
+          # chunks of whole frames: PushT's 25,650 frames take 11 MiB instead of 700 (21 with h5py's
+          # default chunks, which cut frames into tiles)
+          if arr.dtype == np.uint8 and arr.ndim >= 3:
+            g.create_dataset(key, data=arr, compression="gzip", compression_opts=6,
+                             chunks=(min(len(arr), 128),) + arr.shape[1:])
+          else:
+            g.create_dataset(key, data=arr)
       if masks:
         mg = f.create_group("mask")
         for mask, members in masks.items():

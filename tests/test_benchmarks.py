@@ -55,3 +55,34 @@ def test_peer_and_ejax_on_the_same_episodes(tmp_path):
   # the same random policy from the same states scores alike in both simulators (a loose check: the
   # policy is untrained, the episodes 8 steps)
   assert 0 <= row["peer_score"] <= 1 and abs(row["peer_score"] - row["ejax_score"]) < 0.1
+
+
+def test_heads_chart_joins_runs_with_their_latency_rows(tmp_path):
+  import cv2
+  lat_rows = [{"head": h, "sampler": s, "compute_dtype": "float32", "median_ms": m, "p99_ms": 2 * m}
+              for h, s, m in (("energy", "one-pass", 0.2), ("diffusion", "ddpm-100", 9.0),
+                              ("diffusion", "ddim-10", 1.1))]
+  latency = tmp_path / "latency.json"
+  latency.write_text(json.dumps({"rows": lat_rows, "device": "cpu", "commit": "abc", "command": "x"}))
+  runs = []
+  for name, model, success in (("e", {"head": "energy"}, 0.7),
+                               ("d", {"head": "diffusion", "inference": "ddim", "inference_steps": 10}, 0.6)):
+    run = tmp_path / name
+    run.mkdir()
+    (run / "config.json").write_text(json.dumps({"model": {**model, "compute_dtype": "float32"}}))
+    (run / "report.json").write_text(json.dumps({"params": 1000, "final_eval": {
+        "episodes": 1000, "score": success + 0.1, "success": {"mean": success, "ci95": [success - 0.03,
+                                                                                        success + 0.03]}}}))
+    runs += ["--run", str(run)]
+  chart = script("heads_chart")
+  assert chart.main(["--latency", str(latency), *runs, "--out", str(tmp_path / "heads")]) == 0
+  rows = json.loads((tmp_path / "heads.json").read_text())["rows"]
+  assert [(r["head"], r["sampler"], r["latency_median_ms"]) for r in rows] == [
+      ("energy", "one-pass", 0.2), ("diffusion", "ddim-10", 1.1)]
+  assert "| diffusion | ddim-10 | 0.00 M | 1.100 / 2.200 | 0.600 (0.570-0.630) | 0.700 | 1000 |" in (
+      tmp_path / "heads.md").read_text()
+  assert cv2.imread(str(tmp_path / "heads.png")) is not None
+  mse = {"model": {"head": "mse", "compute_dtype": "float32"}}
+  (tmp_path / "e" / "config.json").write_text(json.dumps(mse))
+  with pytest.raises(SystemExit, match="no latency row for head/sampler/dtype"):
+    chart.main(["--latency", str(latency), *runs, "--out", str(tmp_path / "heads2")])

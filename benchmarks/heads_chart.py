@@ -1,0 +1,99 @@
+"""The paper's bubble chart as a table and a plot: success and score of each head on PushT next to its
+batch-1 latency and parameter count, from runs and a latency record made on the same card.
+
+    python benchmarks/heads_chart.py --latency benchmarks/results/latency.json \\
+        --run runs/heads/energy --run runs/heads/mse --run runs/heads/diffusion \\
+        [--out benchmarks/results/heads]
+
+Each ``--run`` is a training run directory (``report.json`` + ``config.json``, as ``python -m ejax.train``
+or ``benchmarks/pusht_sweep.py`` leave them); its head, sampler and compute dtype pick the matching row
+of the latency record (``benchmarks/latency.py``). Writes ``OUT.md`` (table), ``OUT.png`` (x: latency,
+log scale; y: success; bubble area: parameters) and ``OUT.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+import sys
+
+
+def sampler_of(model_cfg: dict) -> str:
+  if model_cfg["head"] != "diffusion":
+    return "one-pass"
+  return f"{model_cfg.get('inference', 'ddim')}-{model_cfg.get('inference_steps', 10)}"
+
+
+def row_for(run_dir: pathlib.Path, latency_rows: list[dict]) -> dict:
+  report = json.loads((run_dir / "report.json").read_text())
+  model = json.loads((run_dir / "config.json").read_text())["model"]
+  want = (model["head"], sampler_of(model), model["compute_dtype"])
+  match = [r for r in latency_rows if (r["head"], r["sampler"], r["compute_dtype"]) == want]
+  if not match:
+    have = sorted({(r["head"], r["sampler"], r["compute_dtype"]) for r in latency_rows})
+    raise SystemExit(f"{run_dir}: no latency row for head/sampler/dtype {want}; the record has {have}")
+  final = report["final_eval"]
+  return {"run": str(run_dir), "head": want[0], "sampler": want[1], "compute_dtype": want[2],
+          "params": report["params"], "episodes": final["episodes"], "score": final["score"],
+          "success": final["success"]["mean"], "success_ci95": final["success"]["ci95"],
+          "latency_median_ms": match[0]["median_ms"], "latency_p99_ms": match[0]["p99_ms"],
+          "device": report.get("device"), "commit": report.get("commit")}
+
+
+def table(rows: list[dict], latency: dict) -> str:
+  lines = [f"Latency: {latency['device']}, batch 1, commit {latency['commit']}, `{latency['command']}`.", "",
+           "| head | sampler | params | latency median / p99 (ms) | success (95% CI) | score | episodes |",
+           "|---|---|---|---|---|---|---|"]
+  for r in rows:
+    lo, hi = r["success_ci95"]
+    lines.append(f"| {r['head']} | {r['sampler']} | {r['params'] / 1e6:.2f} M | "
+                 f"{r['latency_median_ms']:.3f} / {r['latency_p99_ms']:.3f} | {r['success']:.3f} "
+                 f"({lo:.3f}-{hi:.3f}) | {r['score']:.3f} | {r['episodes']} |")
+  return "\n".join(lines) + "\n"
+
+
+def plot(rows: list[dict], latency: dict, path: pathlib.Path) -> None:
+  import matplotlib
+  matplotlib.use("Agg")
+  import matplotlib.pyplot as plt
+
+  fig, ax = plt.subplots(figsize=(6, 4))
+  biggest = max(r["params"] for r in rows)
+  for r in rows:
+    lo, hi = r["success_ci95"]
+    ax.errorbar(r["latency_median_ms"], r["success"], yerr=[[r["success"] - lo], [hi - r["success"]]],
+                fmt="none", ecolor="grey", lw=1)
+    ax.scatter(r["latency_median_ms"], r["success"], s=1500 * r["params"] / biggest, alpha=0.5)
+    ax.annotate(f"{r['head']} ({r['sampler']})\n{r['params'] / 1e6:.1f} M",
+                (r["latency_median_ms"], r["success"]), textcoords="offset points", xytext=(8, 8), fontsize=8)
+  ax.set_xscale("log")
+  ax.set_xlabel("batch-1 latency, median (ms, log scale)")
+  ax.set_ylabel("PushT success rate")
+  ax.set_ylim(0, 1)
+  ax.set_title(f"PushT: success vs latency (area: parameters)\n{latency['device']}, batch 1, "
+               f"commit {latency['commit']}", fontsize=9)
+  fig.tight_layout()
+  fig.savefig(path, dpi=120)
+  plt.close(fig)
+
+
+def main(argv=None) -> int:
+  p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+  p.add_argument("--latency", required=True, help="JSON written by benchmarks/latency.py")
+  p.add_argument("--run", action="append", required=True, help="a training run directory (repeat)")
+  p.add_argument("--out", default="benchmarks/results/heads")
+  args = p.parse_args(argv)
+  latency = json.loads(pathlib.Path(args.latency).read_text())
+  rows = [row_for(pathlib.Path(r), latency["rows"]) for r in args.run]
+  out = pathlib.Path(args.out)
+  out.parent.mkdir(parents=True, exist_ok=True)
+  out.with_suffix(".md").write_text(table(rows, latency))
+  plot(rows, latency, out.with_suffix(".png"))
+  out.with_suffix(".json").write_text(json.dumps({"rows": rows, "latency_record": args.latency}, indent=2))
+  print(table(rows, latency))
+  return 0
+
+
+if __name__ == "__main__":
+  sys.exit(main())

@@ -23,7 +23,6 @@ import numpy as np
 import pytest
 
 from ejax import checkpoint, config, evaluate, metrics_log, policy, sharding, train
-from ejax.model import policy_net
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
 SMOKE = ["train.fsdp_min_size=1024"]  # the smoke model's arrays are small; shard the 64x64 ones anyway
@@ -169,12 +168,10 @@ def test_batch_must_split_over_the_devices():
 
 def random_policy_eval(mesh, num_episodes=1024, max_steps=16):
   """PushT episodes under a random-weights energy policy; ``mesh=None``: today's unsharded jit."""
-  cfg = config.load("pusht:smoke")  # only model and data shapes are used: no dataset needed
-  stats = {"obs": {"scale": np.full(20, 2 / 512, np.float32), "offset": np.full(20, -1.0, np.float32)},
-           "action": {"scale": np.full(2, 2 / 512, np.float32), "offset": np.full(2, -1.0, np.float32)}}
-  pol = policy.from_config(cfg, stats, 2)
-  params = policy_net.init_params(pol.net, jax.random.key(0), 20)
-  env = evaluate.make_env(config.apply_overrides(cfg, [f"eval.max_steps={max_steps}"]))
+  # only model and data shapes are used: no dataset needed
+  cfg = config.apply_overrides(config.load("pusht:smoke"), [f"eval.max_steps={max_steps}"])
+  env = evaluate.make_env(cfg)
+  pol, params = policy.untrained(cfg, env, jax.random.key(0))
   rollout = evaluate.make_rollout(env, evaluate.policy_act_fn(pol), pol.obs_vector, pol.obs_horizon,
                                   pol.n_action_steps, max_steps)
   init_Nx5, key = evaluate.initial_states(num_episodes), jax.random.key(1)

@@ -38,7 +38,7 @@ def test_seeds_and_alphas_in_one_graph_equal_separate_runs():
 
   tr_alpha = train.make_trainer(config.apply_overrides(cfg, [f"loss.alpha={alphas[1]}"]))
   run = train.make_run_steps(tr_alpha)
-  for k in (2, 3):  # the two seeds of alpha 1.7, one after the other as a training run does them
+  for k in (3,):  # alpha 1.7, seed 1: neither index 0 of the group nor its defaults
     state = train.init_state(tr_alpha, keys[k]["init"])
     losses = []
     for _ in range(tr.total_steps // cfg.train.steps_per_call):
@@ -96,16 +96,17 @@ class _DriftEnv:
     return self._state(pos_2, s.obs["state"][2:], s.metrics["max_reward"], s.info["steps"] + 1)
 
 
-def _untrained_group(name, overrides, num_models, key):
+def _untrained_group(name, overrides, num_models, seed):
   cfg = config.apply_overrides(config.load("pusht:smoke"), ["eval.max_steps=16"] + overrides)
   rng = np.random.default_rng(0)
   stats = {"obs": normalize.fit(rng.uniform(0, 512, (64, 20))),
            "action": normalize.fit(rng.uniform(0, 512, (64, 2)))}
   pol = policy.from_config(cfg, stats, 2)
-  keys = jax.random.split(key, num_models)
-  params_K = jax.vmap(lambda k: policy_net.init_params(pol.net, k, 20))(keys)
-  # a non-zero gate so that the energy noise reaches the actions (adaLN-Zero is noise-blind at init)
-  params_K = jax.tree.map(lambda x: x + 0.05 * jax.random.normal(key, x.shape), params_K)
+  # random weights of the right shapes from NumPy: initialising under XLA costs a compile per group
+  shapes = jax.eval_shape(lambda: policy_net.init_params(pol.net, jax.random.key(0), 20))
+  rng = np.random.default_rng(seed)
+  params_K = jax.tree.map(lambda x: jnp.asarray(rng.normal(0.0, 0.2, (num_models,) + x.shape), x.dtype),
+                          shapes)
   variants = [{"seed": i} for i in range(num_models)]
   return sweep.Trained(name, cfg, None, pol, params_K, variants, np.zeros((0, num_models)), {})
 
@@ -113,10 +114,10 @@ def _untrained_group(name, overrides, num_models, key):
 def test_all_groups_in_one_graph_equal_each_group_alone(monkeypatch):
   env = _DriftEnv()
   monkeypatch.setattr(evaluate, "make_env", lambda cfg: env)
-  groups = [_untrained_group("a", [], 2, jax.random.key(1)),
-            _untrained_group("b", ["model.head_width=32", "model.head_depth=2"], 3, jax.random.key(2))]
+  groups = [_untrained_group("a", [], 2, 1),
+            _untrained_group("b", ["model.head_width=32", "model.head_depth=2"], 3, 2)]
   key = jax.random.key(3)
-  together, _, _ = sweep.evaluate_groups(groups, 5, key)
+  together, traces, _ = sweep.evaluate_groups(groups, 5, key, record=True)
   assert [len(r) for r in together] == [2, 3]
   g = groups[1]  # the second group's rows start after the first's: the slicing is what can go wrong
   alone, _, _ = evaluate.evaluate_params(g.policy, env, g.params_K, 5, key, g.cfg.eval.max_steps)
@@ -124,11 +125,12 @@ def test_all_groups_in_one_graph_equal_each_group_alone(monkeypatch):
     for name in ("max_reward", "final_coverage", "length"):
       np.testing.assert_allclose(mine[name], ref[name], rtol=1e-5, atol=1e-6)
   assert not np.allclose(together[0][0]["final_coverage"], together[1][0]["final_coverage"])
-  # the probe's use: one initial state repeated, every step's state recorded per model
-  init_Ex5 = np.tile(evaluate.initial_states(1), (4, 1))
-  _, traces, _ = sweep.evaluate_groups(groups, 4, key, init_Ex5=init_Ex5, max_steps=16, record=True)
-  assert [t.shape for t in traces] == [(2, 4, 16, 5), (3, 4, 16, 5)]
-  assert len(np.unique(traces[1][0, :, -1, :2], axis=0)) == 4  # each rollout its own noise
+  # the recorded states (K, E, T, 5) are each model's own: the last one gives its final reward
+  assert [t.shape for t in traces] == [(2, 5, 16, 5), (3, 5, 16, 5)]
+  for results, states_KxExTx5 in zip(together, traces):
+    for res, states_ExTx5 in zip(results, states_KxExTx5):
+      reward_E = np.exp(-np.linalg.norm(states_ExTx5[:, -1, :2] - 256.0, axis=-1) / 100.0)
+      np.testing.assert_allclose(res["final_coverage"], reward_E, rtol=1e-5)
 
 
 def _fake_group(name, variants, per_model):

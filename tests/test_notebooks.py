@@ -1,6 +1,7 @@
 """Every notebook in notebooks/ runs top to bottom headless, at the smoke size, in a fresh python3 kernel;
 a failing cell fails the test (nbclient raises CellExecutionError with the cell and its traceback)."""
 
+import json
 import pathlib
 
 import pytest
@@ -26,9 +27,34 @@ def test_notebook_runs_headless_at_smoke_size(path, pusht_zarr, monkeypatch):
   monkeypatch.setenv("EJAX_NOTEBOOK_SIZE", "smoke")
   monkeypatch.setenv("EJAX_PUSHT_ZARR", str(pusht_zarr))
   monkeypatch.setenv("XLA_FLAGS", FAST_COMPILE)
-  nb, _ = notebooks.execute(path)
+  nb, _ = notebooks.execute(path, runner="jupyter")
   code = [c for c in nb.cells if c.cell_type == "code"]
   assert code and all(c.execution_count for c in code)
   outputs = [o for c in code for o in c.outputs]
   assert not [o for o in outputs if o.output_type == "error"]
   assert any("image/png" in o.get("data", {}) for o in outputs), "no plot was drawn"
+
+
+def _tiny_notebook(path, *sources):
+  cells = [{"cell_type": "markdown", "metadata": {}, "source": "# tiny"}]
+  cells += [{"cell_type": "code", "metadata": {}, "source": src, "outputs": [], "execution_count": None}
+            for src in sources]
+  path.write_text(json.dumps({"cells": cells, "metadata": {}, "nbformat": 4, "nbformat_minor": 5}))
+  return path
+
+
+def test_inline_runner_saves_text_and_figures_and_stops_at_a_failing_cell(tmp_path):
+  """The runner for machines without Jupyter (the GPU image): one namespace, outputs kept in the file."""
+  path = _tiny_notebook(tmp_path / "ok.ipynb", "x = 21\nprint('half', x)",
+                        "import matplotlib.pyplot as plt\nplt.plot([0, 1], [x, 2 * x])")
+  notebooks.execute(path, inplace=True, runner="inline")
+  saved = json.loads(path.read_text())
+  first, second = [c for c in saved["cells"] if c["cell_type"] == "code"]
+  assert first["outputs"][0]["text"] == "half 21\n" and first["execution_count"] == 1
+  assert second["outputs"][0]["data"]["image/png"].startswith("iVBOR")  # base64 of a PNG header
+  bad = _tiny_notebook(tmp_path / "bad.ipynb", "print('before')", "raise RuntimeError('cell failed')",
+                       "print('never')")
+  before = bad.read_text()
+  with pytest.raises(RuntimeError, match="cell failed"):
+    notebooks.execute(bad, inplace=True, runner="inline")
+  assert bad.read_text() == before  # a failed run leaves the file as it was

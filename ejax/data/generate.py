@@ -1,0 +1,168 @@
+"""Scripted-expert demonstrations for the MJX robomimic tasks, written as Robomimic HDF5.
+
+    python -m ejax.data.generate --task lift --num 200 --out lift_200.hdf5 [--attempts 1000]
+
+Runs `attempts` expert episodes in one compiled graph (vmap over episodes, a while loop over steps that
+stops once every episode is done), prints the expert's success rate over all of them (the measure of
+envs/robomimic/README.md), keeps the first `num` successful episodes, each cut at its first success as
+robomimic's demos are, and writes them with ejax.data.robomimic_hdf5.write: data/demo_i/{actions, rewards,
+dones, states, obs/<key>}, mask/train and mask/valid (a seeded 90/10 split), env_args.
+states[t] = [time, qpos, qvel] of the simulator before action t (robosuite's flattened state layout).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ejax.data import episodes as episodes_lib
+from ejax.data import robomimic_hdf5
+
+ROBOSUITE_NAMES = {"lift": "Lift", "can": "PickPlaceCan", "square": "NutAssemblySquare"}
+
+
+def make_expert_rollout(env, init_fn, act_fn, max_steps: int):
+  """-> rollout(keys_Nx) -> (trace dict of (T, N, ...) arrays, final env state); pure and jittable."""
+
+  def rollout(key, num: int):
+    key_env, key_expert, key_act = jax.random.split(key, 3)
+    state = jax.vmap(env.reset)(jax.random.split(key_env, num))
+    es = jax.vmap(init_fn)(jax.random.split(key_expert, num))
+
+    def record(state, action_Nx7):
+      d = state.data
+      sim_state = jnp.concatenate([d.time[:, None], d.qpos, d.qvel], axis=1)
+      return {"obs": state.obs, "actions": action_Nx7, "states": sim_state}
+
+    example = jax.eval_shape(lambda s: record(s, jnp.zeros((num, env.action_size))), state)
+    buf = jax.tree.map(lambda x: jnp.zeros((max_steps,) + x.shape, x.dtype), example)
+    buf["rewards"] = jnp.zeros((max_steps, num), jnp.float32)
+
+    def cond(carry):
+      t, state, _, _ = carry
+      return (t < max_steps) & ~jnp.all(state.done)
+
+    def body(carry):
+      t, state, es, buf = carry
+      keys = jax.random.split(jax.random.fold_in(key_act, t), num)
+      action_Nx7, es = jax.vmap(act_fn)(state.obs, es, keys)
+      rec = record(state, action_Nx7)
+      state = jax.vmap(env.step)(state, action_Nx7)
+      rec["rewards"] = state.reward
+      buf = jax.tree.map(lambda b, r: b.at[t].set(r), buf, rec)
+      return t + 1, state, es, buf
+
+    _, state, _, buf = jax.lax.while_loop(cond, body, (jnp.zeros((), jnp.int32), state, es, buf))
+    return buf, state
+
+  return rollout
+
+
+def successful_episodes(trace: dict, success_N: np.ndarray, length_N: np.ndarray, num: int):
+  """The first `num` successful episodes, each cut at its success step -> (Dataset, kept indices)."""
+  kept = np.flatnonzero(success_N > 0)[:num]
+  eps = []
+  for i in kept:
+    n = int(length_N[i])
+    ep = {"actions": trace["actions"][:n, i].astype(np.float64), "states": trace["states"][:n, i],
+          "rewards": trace["rewards"][:n, i].astype(np.float64),
+          "dones": (np.arange(n) == n - 1).astype(np.int64)}
+    for k, v in trace["obs"].items():
+      ep[f"obs/{k}"] = v[:n, i]
+    eps.append(ep)
+  return episodes_lib.from_episodes(eps, "generated"), kept
+
+
+def env_args(task: str, env) -> dict:
+  return {
+    "env_name": ROBOSUITE_NAMES.get(task, task), "type": 1,
+    "env_kwargs": {
+      "ejax_env": task, "robots": ["Panda"], "control_freq": 20, "horizon": env.max_steps,
+      "controller_configs": {"type": "OSC_POSE", "kp": 150, "damping_ratio": 1, "input_max": 1,
+                             "input_min": -1, "output_max": [0.05, 0.05, 0.05, 0.5, 0.5, 0.5],
+                             "output_min": [-0.05, -0.05, -0.05, -0.5, -0.5, -0.5],
+                             "uncouple_pos_ori": True, "control_delta": True},
+      "reward_shaping": False, "n_substeps": env.n_substeps,
+    },
+  }
+
+
+def generate(task: str, num: int, attempts: int, seed: int = 0, max_steps: int = 400):
+  """-> (Dataset of the first `num` successful demos, None if none succeeded; env; summary dict)."""
+  from envs import registry
+  from envs.robomimic import experts
+  init_fn, act_fn = experts.make(task)
+  env = registry.make(task, max_steps=max_steps)
+  rollout = jax.jit(make_expert_rollout(env, init_fn, act_fn, max_steps), static_argnums=1,
+                    compiler_options=getattr(env, "compiler_options", None))
+  t0 = time.perf_counter()
+  trace, state = jax.block_until_ready(rollout(jax.random.key(seed), attempts))
+  wall = time.perf_counter() - t0
+  trace, state = jax.device_get((trace, state))
+  success_N = np.asarray(state.metrics["max_reward"])
+  length_N = np.asarray(state.info["steps"])
+  ds = successful_episodes(trace, success_N, length_N, num)[0] if success_N.any() else None
+  from ejax import evaluate
+  lo, hi = evaluate.confidence_interval(success_N)
+  summary = {"task": task, "attempts": attempts, "success_rate": float(success_N.mean()),
+             "success_ci95": [lo, hi], "successes": int(success_N.sum()),
+             "mean_success_length": float(length_N[success_N > 0].mean()) if success_N.any() else None,
+             "nonfinite": int(np.sum(np.asarray(state.metrics["nonfinite"]) > 0)),
+             "max_steps": max_steps, "seed": seed, "wall_s_with_compile": wall,
+             "device": str(jax.devices()[0].device_kind)}
+  return ds, env, summary
+
+
+def split_masks(num: int, seed: int, valid_ratio: float = 0.1) -> dict[str, list[str]]:
+  names = [f"demo_{i}" for i in range(num)]
+  order = np.random.default_rng(seed).permutation(num)
+  n_valid = max(1, int(round(num * valid_ratio))) if num > 1 else 0
+  valid = sorted((names[i] for i in order[:n_valid]), key=robomimic_hdf5.demo_sort_key)
+  train = sorted((names[i] for i in order[n_valid:]), key=robomimic_hdf5.demo_sort_key)
+  return {"train": train, "valid": valid}
+
+
+def parse_args(argv):
+  p = argparse.ArgumentParser(prog="python -m ejax.data.generate", description=__doc__.splitlines()[0])
+  p.add_argument("--task", required=True, help="lift")
+  p.add_argument("--num", type=int, required=True, help="successful demonstrations to write")
+  p.add_argument("--out", required=True, help="HDF5 file to write")
+  p.add_argument("--attempts", type=int, default=0, help="expert episodes run (default: 1.25 num + 8)")
+  p.add_argument("--max-steps", type=int, default=400)
+  p.add_argument("--seed", type=int, default=0)
+  p.add_argument("--summary", default=None, help="also write the summary JSON here")
+  return p.parse_args(argv)
+
+
+def main(argv=None) -> int:
+  args = parse_args(argv)
+  from envs.robomimic import experts
+  if args.task not in experts.EXPERTS:
+    print(f"error: no scripted expert for task {args.task!r}; known: {sorted(experts.EXPERTS)}",
+          file=sys.stderr)
+    return 2
+  attempts = args.attempts or int(np.ceil(1.25 * args.num)) + 8
+  ds, env, summary = generate(args.task, args.num, attempts, args.seed, args.max_steps)
+  print(json.dumps(summary, indent=2))
+  got = ds.num_episodes if ds is not None else 0
+  if got < args.num:
+    print(f"error: only {got} of {attempts} episodes succeeded, {args.num} asked for; "
+          f"raise --attempts", file=sys.stderr)
+    return 1
+  masks = split_masks(args.num, args.seed)
+  robomimic_hdf5.write(args.out, ds, env_args=env_args(args.task, env), masks=masks)
+  print(f"wrote {ds.num_episodes} demos ({ds.num_steps} steps) to {args.out}")
+  if args.summary:
+    with open(args.summary, "w") as f:
+      json.dump(summary, f, indent=2)
+  return 0
+
+
+if __name__ == "__main__":
+  sys.exit(main())

@@ -1,0 +1,99 @@
+"""Scripted experts for the robomimic tasks: pure functions of (observation, expert state, key), vmapped.
+
+They read only robomimic observations (robot0_eef_pos / quat, object), never the simulator, and draw
+per-episode parameters (hover height, speed, grasp depth, how long to squeeze, which of the cube's
+equivalent grasp yaws to take, noise level) plus per-step action noise, so demonstrations vary in path
+and timing and the grasp yaw is genuinely bimodal.
+
+    init_fn, act_fn = experts.make("lift")
+    expert_state = jax.vmap(init_fn)(keys_B)
+    action_Bx7, expert_state = jax.vmap(act_fn)(obs_B, expert_state, keys_B)
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from envs.robomimic import osc
+
+APPROACH, DESCEND, GRASP, LIFT = 0, 1, 2, 3
+DOWN_3x3 = jnp.diag(jnp.array([1.0, -1.0, -1.0]))  # gripper z axis pointing down, fingers along world y
+
+
+def yaw_of_quat_xyzw(q_4):
+  x, y, z, w = q_4
+  return jnp.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def wrap(angle, period):
+  """angle into [-period / 2, period / 2)."""
+  return jnp.mod(angle + period / 2, period) - period / 2
+
+
+def rz(yaw):
+  c, s = jnp.cos(yaw), jnp.sin(yaw)
+  return jnp.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def pose_action(eef_pos_3, eef_quat_xyzw, target_pos_3, target_mat_3x3, pos_gain, rot_gain):
+  """Delta action in [-1, 1]^6 steering toward a target pose (a P-controller in action units)."""
+  cur_3x3 = osc.quat_wxyz_to_mat(jnp.concatenate([eef_quat_xyzw[3:], eef_quat_xyzw[:3]]))
+  rot_err_3 = osc.mat_to_axisangle(target_mat_3x3 @ cur_3x3.T)
+  dpos = pos_gain * (target_pos_3 - eef_pos_3) / osc.POS_SCALE
+  drot = rot_gain * rot_err_3 / osc.ROT_SCALE
+  return jnp.clip(jnp.concatenate([dpos, drot]), -1.0, 1.0), jnp.linalg.norm(rot_err_3)
+
+
+# -- Lift ------------------------------------------------------------------------------------------
+def lift_init(key):
+  ks = jax.random.split(key, 8)
+  u = lambda k, lo, hi: jax.random.uniform(k, (), minval=lo, maxval=hi)
+  return {
+    "phase": jnp.zeros((), jnp.int32), "timer": jnp.zeros((), jnp.int32),
+    "hover": u(ks[0], 0.03, 0.09),            # approach height above the cube centre
+    "gain": u(ks[1], 0.6, 1.4),               # speed of the whole motion
+    "depth": u(ks[2], -0.008, 0.004),         # grasp height offset from the cube centre
+    "squeeze": jax.random.randint(ks[3], (), 6, 12),  # steps closing the gripper before lifting
+    "alt_yaw": jax.random.bernoulli(ks[4], 0.3),      # take the other of the two nearest grasp yaws
+    "noise": u(ks[5], 0.0, 0.15),              # per-step action noise std (action units)
+    "lift": u(ks[6], 0.08, 0.15),              # how high to lift
+    "grasp_pos": jnp.zeros(3),
+  }
+
+
+def lift_act(obs, es, key):
+  eef_pos_3, eef_quat = obs["robot0_eef_pos"], obs["robot0_eef_quat"]
+  cube_pos_3, cube_quat = obs["object"][:3], obs["object"][3:7]
+  yaw = wrap(yaw_of_quat_xyzw(cube_quat), jnp.pi / 2)           # nearest of the 4 symmetric yaws
+  yaw = jnp.where(es["alt_yaw"], yaw - jnp.sign(yaw) * jnp.pi / 2, yaw)
+  target_mat = rz(yaw) @ DOWN_3x3
+  phase, timer = es["phase"], es["timer"]
+  hover_3 = cube_pos_3 + jnp.array([0.0, 0.0, es["hover"]])
+  grasp_3 = cube_pos_3 + jnp.array([0.0, 0.0, es["depth"]])
+  lift_3 = es["grasp_pos"] + jnp.array([0.0, 0.0, es["lift"]])
+  target_3 = jnp.select([phase == APPROACH, phase == DESCEND, phase == GRASP], [hover_3, grasp_3, grasp_3],
+                        lift_3)
+  action_6, rot_err = pose_action(eef_pos_3, eef_quat, target_3, target_mat, es["gain"], es["gain"])
+  noise_6 = es["noise"] * jax.random.normal(key, (6,))
+  action_6 = jnp.clip(action_6 + noise_6, -1.0, 1.0)
+  grip = jnp.where(phase >= GRASP, 1.0, -1.0)
+  dist = jnp.linalg.norm(target_3 - eef_pos_3)
+  xy_dist = jnp.linalg.norm((target_3 - eef_pos_3)[:2])
+  advance = jnp.select(
+    [phase == APPROACH, phase == DESCEND, phase == GRASP],
+    [(dist < 0.02) & (rot_err < 0.1), (xy_dist < 0.008) & (dist < 0.01), timer >= es["squeeze"]], False)
+  new_phase = jnp.minimum(phase + advance.astype(jnp.int32), LIFT)
+  es = dict(es, phase=new_phase, timer=jnp.where(advance, 0, timer + 1),
+            grasp_pos=jnp.where((phase == GRASP) & advance, eef_pos_3, es["grasp_pos"]))
+  return jnp.concatenate([action_6, grip[None]]), es
+
+
+EXPERTS = {"lift": (lift_init, lift_act)}
+
+
+def make(task: str):
+  """-> (init_fn(key) -> expert state, act_fn(obs, expert state, key) -> (action_7, expert state))."""
+  if task not in EXPERTS:
+    raise KeyError(f"no scripted expert for task {task!r}; known: {sorted(EXPERTS)}")
+  return EXPERTS[task]

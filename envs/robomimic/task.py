@@ -1,0 +1,226 @@
+"""What Lift, Can and Square share: the Panda scene, 20 Hz OSC_POSE control, robomimic observations.
+
+A task supplies its objects (MJCF + contact pairs), how to place them from an initial-state vector, its
+success test and its `object` observation; this class does the rest as pure functions:
+
+    env = envs.robomimic.lift.Lift()
+    state = jax.jit(jax.vmap(env.reset))(jax.random.split(key, 1000))
+    state = jax.jit(jax.vmap(env.step))(state, action_Bx7)   # robomimic delta actions in [-1, 1]
+
+Initial-state vector (what `reset_to` takes, `initial_states` draws): [arm joint noise 7, task's
+object parameters...]. Control: 20 Hz, `n_substeps` physics substeps of 0.05 / n_substeps s; per substep
+the kinematics are refreshed, the OSC torques recomputed toward the goal set at the policy step, and the
+gripper command moved toward open/closed at robosuite's rate (full travel in 0.4 s).
+reward = 1 on success (robosuite's sparse reward), done on success, at `max_steps` or on non-finite
+physics; a done state is frozen.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from mujoco import mjx
+
+from envs import base
+from envs.robomimic import osc, panda
+
+CONTROL_DT = 0.05  # 20 Hz
+GRIPPER_TRAVEL_S = 0.4  # robosuite: 0.01 of the [-1, 1] command per 2 ms step
+
+
+def compiler_options() -> dict:
+  """XLA options to jit these envs with (jax.jit(..., compiler_options=env.compiler_options)).
+
+  On CPU, XLA's fusion emitters compile MJX's level-by-level kinematics of the 12-body arm chain into code
+  ~10x slower than the legacy emitters (kinematics of a 7-hinge chain: 6.0 ms vs 0.5 ms; a 64-env Lift
+  step: ~25 s vs 0.14 s on this repo's 2-core CPU machine), so they are switched off there."""
+  return {"xla_cpu_use_fusion_emitters": False} if jax.default_backend() == "cpu" else {}
+
+
+class ArmTask:
+  """Base of the robomimic tasks. Subclasses set NAME, OBJECT_DIM, INIT_DIM and implement
+  objects_xml(), pairs_xml(), sample_object_init(key), place_objects(qpos, init), success(data),
+  object_obs(data, eef_pos_3)."""
+
+  NAME = ""
+  OBJECT_DIM = 0
+  INIT_DIM = 0  # object parameters in the initial-state vector
+
+  def __init__(self, max_steps: int = 400, n_substeps: int = 10, solver_iterations: int = 6,
+               ls_iterations: int = 6):
+    self.max_steps = int(max_steps)
+    self.n_substeps = int(n_substeps)
+    self.mj_model = self.load_mj_model(solver_iterations, ls_iterations)
+    self.mjx_model = mjx.put_model(self.mj_model)
+    self._data0 = mjx.make_data(self.mjx_model)
+    self._qpos0 = jnp.asarray(self.mj_model.qpos0, jnp.float32)
+    self.eef_site = self.mj_model.site("eef").id
+    self.action_size = 7
+    self.observation_shapes = {
+      "robot0_eef_pos": (3,), "robot0_eef_quat": (4,), "robot0_gripper_qpos": (2,),
+      "robot0_gripper_qvel": (2,), "robot0_joint_pos": (7,), "robot0_joint_pos_cos": (7,),
+      "robot0_joint_pos_sin": (7,), "robot0_joint_vel": (7,), "object": (self.OBJECT_DIM,),
+    }
+
+  @property
+  def compiler_options(self) -> dict:
+    return compiler_options()
+
+  def load_mj_model(self, solver_iterations: int = 6, ls_iterations: int = 6) -> mujoco.MjModel:
+    xml = panda.scene_xml(self.NAME, self.objects_xml(), self.pairs_xml(), CONTROL_DT / self.n_substeps,
+                          solver_iterations, ls_iterations)
+    return mujoco.MjModel.from_xml_string(xml)
+
+  # -- reset ---------------------------------------------------------------------------------------
+  def sample_initial_state(self, key) -> jax.Array:
+    key_arm, key_obj = jax.random.split(key)
+    noise_7 = panda.INIT_NOISE * jax.random.normal(key_arm, (7,))
+    return jnp.concatenate([noise_7, self.sample_object_init(key_obj)]).astype(jnp.float32)
+
+  def initial_states(self, num: int, seed_start: int = 100000) -> np.ndarray:
+    """Evaluation episodes: episode i draws from jax.random.key(seed_start + i) (the same on any
+    batch size or device count)."""
+    keys = jax.vmap(jax.random.key)(jnp.arange(seed_start, seed_start + num))
+    return np.asarray(jax.jit(jax.vmap(self.sample_initial_state))(keys))
+
+  def reset(self, key) -> base.State:
+    return self.reset_to(self.sample_initial_state(key))
+
+  def initial_qpos(self, init):
+    qpos = self._qpos0.at[panda.ARM].set(jnp.asarray(panda.HOME_QPOS_7, jnp.float32) + init[:7])
+    qpos = qpos.at[panda.FINGERS].set(jnp.array([0.5, -0.5]) * panda.FINGER_RANGE)
+    return self.place_objects(qpos, init[7:])
+
+  def reset_to(self, init) -> base.State:
+    init = jnp.asarray(init, jnp.float32)
+    qpos = self.initial_qpos(init)
+    ctrl = self._data0.ctrl.at[panda.FINGERS].set(jnp.array([0.5, -0.5]) * panda.FINGER_RANGE)
+    data = self._data0.replace(qpos=qpos, ctrl=ctrl)
+    data = mjx.forward(self.mjx_model, data)
+    zero = jnp.zeros((), jnp.float32)
+    metrics = {"reward": zero, "success": zero, "max_reward": zero, "nonfinite": zero}
+    info = {"steps": jnp.zeros((), jnp.int32), "truncated": jnp.zeros((), bool),
+            "null_qpos": qpos[panda.ARM]}
+    return base.State(data=data, obs=self._observe(data), reward=zero, done=jnp.zeros((), bool),
+                      metrics=metrics, info=info)
+
+  # -- physics -------------------------------------------------------------------------------------
+  def eef_pose(self, data: mjx.Data):
+    return data.site_xpos[self.eef_site], data.site_xmat[self.eef_site].reshape(3, 3)
+
+  def arm_torques(self, data: mjx.Data, goal_pos_3, goal_mat_3x3, null_qpos_7):
+    """OSC torques from `data`'s kinematics (fwd_position + fwd_velocity done)."""
+    eef_pos_3, eef_mat_3x3 = self.eef_pose(data)
+    jac_6x7 = osc.site_jacobian(data.xanchor[:7], data.xaxis[:7], eef_pos_3)
+    mass_7x7 = mjx.full_m(self.mjx_model, data)[:7, :7]
+    tau_7 = osc.torques(goal_pos_3, goal_mat_3x3, eef_pos_3, eef_mat_3x3, jac_6x7, data.qpos[panda.ARM],
+                        data.qvel[panda.ARM], mass_7x7, data.qfrc_bias[panda.ARM], null_qpos_7)
+    return jnp.clip(tau_7, -panda.TORQUE_LIMIT_7, panda.TORQUE_LIMIT_7)
+
+  def gripper_ctrl(self, ctrl_2, grip):
+    """robosuite's PandaGripper.format_action: the finger targets move toward closed (grip > 0) or open
+    (grip < 0) by a fixed amount per substep."""
+    rate = panda.FINGER_RANGE * CONTROL_DT / (self.n_substeps * GRIPPER_TRAVEL_S)
+    sign = jnp.sign(grip)
+    return jnp.clip(ctrl_2 + jnp.array([-1.0, 1.0]) * rate * sign, jnp.array([0.0, -panda.FINGER_RANGE]),
+                    jnp.array([panda.FINGER_RANGE, 0.0]))
+
+  def substep(self, data: mjx.Data, action_7, goal, null_qpos_7, first):
+    """One physics substep: fresh kinematics, then (at the policy step) the goal, torques, integration.
+    Equals mj_forward; set ctrl; mj_step on CPU MuJoCo."""
+    m = self.mjx_model
+    data = mjx.fwd_position(m, data)
+    data = mjx.fwd_velocity(m, data)
+    eef_pos_3, eef_mat_3x3 = self.eef_pose(data)
+    new_pos_3, new_mat_3x3 = osc.set_goal(eef_pos_3, eef_mat_3x3, action_7[:6])
+    goal_pos_3 = jnp.where(first, new_pos_3, goal[0])
+    goal_mat_3x3 = jnp.where(first, new_mat_3x3, goal[1])
+    tau_7 = self.arm_torques(data, goal_pos_3, goal_mat_3x3, null_qpos_7)
+    ctrl = jnp.concatenate([tau_7, self.gripper_ctrl(data.ctrl[panda.FINGERS], action_7[6])])
+    data = data.replace(ctrl=ctrl.astype(data.ctrl.dtype))
+    data = mjx.fwd_actuation(m, data)
+    data = mjx.fwd_acceleration(m, data)
+    data = mjx.solve(m, data)
+    data = mjx.implicit(m, data)
+    return data, (goal_pos_3, goal_mat_3x3)
+
+  def physics_step(self, data: mjx.Data, action_7, null_qpos_7) -> mjx.Data:
+    goal = (jnp.zeros(3), jnp.eye(3))
+
+    def body(carry, i):
+      data, goal = carry
+      data, goal = self.substep(data, action_7, goal, null_qpos_7, i == 0)
+      return (data, goal), None
+
+    (data, _), _ = jax.lax.scan(body, (data, goal), jnp.arange(self.n_substeps))
+    return mjx.kinematics(self.mjx_model, data)  # fresh poses for the observation
+
+  # -- step ----------------------------------------------------------------------------------------
+  def step(self, state: base.State, action_7) -> base.State:
+    action_7 = jnp.clip(jnp.asarray(action_7, jnp.float32), -1.0, 1.0)
+    data = self.physics_step(state.data, action_7, state.info["null_qpos"])
+    finite = jnp.isfinite(data.qpos).all() & jnp.isfinite(data.qvel).all()
+    data = jax.tree_util.tree_map(lambda new, old: jnp.where(finite, new, old), data, state.data)
+    success = finite & self.success(data)
+    reward = success.astype(jnp.float32)
+    steps = state.info["steps"] + 1
+    truncated = steps >= self.max_steps
+    metrics = {
+      "reward": reward,
+      "success": success.astype(jnp.float32),
+      "max_reward": jnp.maximum(state.metrics["max_reward"], reward),
+      "nonfinite": jnp.maximum(state.metrics["nonfinite"], (~finite).astype(jnp.float32)),
+    }
+    info = {"steps": steps, "truncated": truncated & ~success & finite, "null_qpos": state.info["null_qpos"]}
+    new = base.State(data=data, obs=self._observe(data), reward=reward, done=success | truncated | ~finite,
+                     metrics=metrics, info=info)
+    return base.freeze_where(state.done, state, new)
+
+  def episode_results(self, state: base.State) -> dict[str, jax.Array]:
+    """Per-episode evaluation outputs of a final (batched) state."""
+    return {"max_reward": state.metrics["max_reward"], "success": state.metrics["max_reward"],
+            "length": state.info["steps"], "nonfinite": state.metrics["nonfinite"]}
+
+  # -- observations --------------------------------------------------------------------------------
+  def _observe(self, data: mjx.Data) -> dict[str, jax.Array]:
+    eef_pos_3, eef_mat_3x3 = self.eef_pose(data)
+    quat_wxyz = osc.mat_to_quat_wxyz(eef_mat_3x3)
+    q_7, v_7 = data.qpos[panda.ARM], data.qvel[panda.ARM]
+    return {
+      "robot0_eef_pos": eef_pos_3,
+      "robot0_eef_quat": jnp.concatenate([quat_wxyz[1:], quat_wxyz[:1]]),  # robosuite's xyzw
+      "robot0_gripper_qpos": data.qpos[panda.FINGERS],
+      "robot0_gripper_qvel": data.qvel[panda.FINGERS],
+      "robot0_joint_pos": q_7, "robot0_joint_pos_cos": jnp.cos(q_7), "robot0_joint_pos_sin": jnp.sin(q_7),
+      "robot0_joint_vel": v_7,
+      "object": self.object_obs(data, eef_pos_3),
+    }
+
+  # -- task hooks ----------------------------------------------------------------------------------
+  def objects_xml(self) -> str:
+    raise NotImplementedError
+
+  def pairs_xml(self) -> str:
+    raise NotImplementedError
+
+  def sample_object_init(self, key) -> jax.Array:
+    raise NotImplementedError
+
+  def place_objects(self, qpos, obj_init):
+    raise NotImplementedError
+
+  def success(self, data: mjx.Data) -> jax.Array:
+    raise NotImplementedError
+
+  def object_obs(self, data: mjx.Data, eef_pos_3) -> jax.Array:
+    raise NotImplementedError
+
+
+def quat_wxyz_to_xyzw(q_4):
+  return jnp.concatenate([q_4[1:], q_4[:1]])
+
+
+def yaw_quat_wxyz(yaw):
+  return jnp.array([jnp.cos(yaw / 2), 0.0, 0.0, jnp.sin(yaw / 2)])

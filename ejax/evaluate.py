@@ -87,18 +87,26 @@ def make_rollout(env, act_fn: ActFn, obs_fn: Callable, obs_horizon: int, n_actio
 
     (state, _), trace = jax.lax.scan(plan, (state, hist_NxTxO), jnp.arange(num_rounds))
     trace = jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:])[:max_steps], trace)
-    results = {
-        "max_reward": state.metrics["max_reward"],
-        "success": (state.metrics["max_coverage"] > 0.95).astype(jnp.float32),
-        "final_coverage": state.metrics["coverage"],
-        "length": state.info["steps"],
-        "nonfinite": state.metrics["nonfinite"],
-    }
+    results = episode_results(env, state)
     if record:
       trace["initial_state"] = init_states_Nx5[:record]
     return results, trace
 
   return rollout
+
+
+def episode_results(env, state) -> dict:
+  """Per-episode outputs of the final batched state: the env's own (``env.episode_results``, e.g. the
+  robomimic tasks'), else PushT's: max reward, success (coverage ever > 0.95), final coverage, length."""
+  if hasattr(env, "episode_results"):
+    return env.episode_results(state)
+  return {
+      "max_reward": state.metrics["max_reward"],
+      "success": (state.metrics["max_coverage"] > 0.95).astype(jnp.float32),
+      "final_coverage": state.metrics["coverage"],
+      "length": state.info["steps"],
+      "nonfinite": state.metrics["nonfinite"],
+  }
 
 
 def confidence_interval(x: np.ndarray, z: float = 1.96) -> tuple[float, float]:
@@ -116,7 +124,7 @@ def confidence_interval(x: np.ndarray, z: float = 1.96) -> tuple[float, float]:
 
 def summarize(results: dict) -> dict:
   out = {"episodes": int(len(results["max_reward"]))}
-  for name in ("max_reward", "success", "final_coverage"):
+  for name in [n for n in ("max_reward", "success", "final_coverage") if n in results]:
     lo, hi = confidence_interval(results[name])
     out[name] = {"mean": float(np.mean(results[name])), "ci95": [lo, hi]}
   out["mean_length"] = float(np.mean(results["length"]))
@@ -125,8 +133,11 @@ def summarize(results: dict) -> dict:
   return out
 
 
-def initial_states(num_episodes: int, seed_start: int = 100000) -> np.ndarray:
-  """Diffusion Policy's test episodes: seeds seed_start, seed_start + 1, ... (host-side RandomState)."""
+def initial_states(num_episodes: int, seed_start: int = 100000, env=None) -> np.ndarray:
+  """The env's evaluation episodes (``env.initial_states(num, seed_start)`` where it has one), else
+  Diffusion Policy's PushT test episodes: seeds seed_start, seed_start + 1, ... (host-side RandomState)."""
+  if env is not None and hasattr(env, "initial_states"):
+    return np.asarray(env.initial_states(num_episodes, seed_start), np.float32)
   from envs.pusht import seeds
   return seeds.initial_states(seeds.dp_test_seeds(num_episodes, seed_start)).astype(np.float32)
 
@@ -158,8 +169,9 @@ def evaluate_params(pol: policy_lib.Policy, env, params_stack, num_episodes: int
   rollout = make_rollout(env, variant_act_fn(pol), pol.obs_vector, pol.obs_horizon, pol.n_action_steps,
                          max_steps, record)
   mesh = mesh or sharding.make_mesh()
-  sweep = jax.jit(jax.vmap(rollout, in_axes=(0, None, None)), out_shardings=sharding.replicated(mesh))
-  init, variants = place(initial_states(num_episodes, seed_start), variants, mesh)
+  sweep = jax.jit(jax.vmap(rollout, in_axes=(0, None, None)), out_shardings=sharding.replicated(mesh),
+                  compiler_options=getattr(env, "compiler_options", None))
+  init, variants = place(initial_states(num_episodes, seed_start, env), variants, mesh)
   key = sharding.put(key, sharding.replicated(mesh))
   t0 = time.perf_counter()
   compiled = sweep.lower(variants, init, key).compile()

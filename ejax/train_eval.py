@@ -45,14 +45,16 @@ class RunEvaluator:
                                  self.policy.obs_horizon, self.policy.n_action_steps, self.cfg.eval.max_steps,
                                  record)
       t0 = time.perf_counter()
-      jitted = jax.jit(fn, out_shardings=sharding.replicated(self.mesh))
+      jitted = jax.jit(fn, out_shardings=sharding.replicated(self.mesh),
+                       compiler_options=getattr(self.env, "compiler_options", None))
       self._compiled[cache_key] = jitted.lower(params, init_Nx5, self.key).compile()
       self.compile_seconds[cache_key] = time.perf_counter() - t0
     return self._compiled[cache_key]
 
   def run(self, params, num_episodes: int, seed_start: int, record: int = 0):
     """-> (summary, per-episode results, trace, seconds after compile)."""
-    init, params = evaluate.place(evaluate.initial_states(num_episodes, seed_start), params, self.mesh)
+    init_Nx = evaluate.initial_states(num_episodes, seed_start, self.env)
+    init, params = evaluate.place(init_Nx, params, self.mesh)
     fn = self._executable(params, init, record)
     t0 = time.perf_counter()
     results, trace = jax.block_until_ready(fn(params, init, self.key))

@@ -16,6 +16,8 @@ def build(data_cfg: ml_collections.ConfigDict, seed: int = 0):
   the training split; ``stats`` is what the checkpoint stores to map back to env units."""
   if data_cfg.format == "synthetic_bimodal":
     return _bimodal(data_cfg, seed)
+  if not pathlib.Path(data_cfg.path).exists() and data_cfg.get("make_command", ""):
+    raise errors.DataError(data_cfg.path, f"data not found; make it with:\n      {data_cfg.make_command}")
   if not pathlib.Path(data_cfg.path).exists():
     from ejax.data import download  # says where it looked and how to fetch the data
     raise errors.DataError(data_cfg.path, download.missing_data_message(data_cfg.path))

@@ -1,0 +1,76 @@
+"""robomimic Lift (MJX port, envs/robomimic) from low-dim observations, Energy Policy.
+
+Data: 200 scripted-expert demonstrations made in batched MJX and stored as Robomimic HDF5 (the same
+keys as robomimic's lift/ph/low_dim.hdf5, so the config reads a real robomimic file unchanged):
+
+    python -m ejax.data.generate --task lift --num 200 --out ~/.cache/ejax/data/lift_mjx_200.hdf5
+
+    python -m ejax.train --exp lift
+    python -m ejax.train --exp lift:smoke           # seconds of training on a CPU; what the tests run
+
+Observations: robomimic's low-dim set (object 10, robot0_eef_pos 3, robot0_eef_quat 4,
+robot0_gripper_qpos 2); actions: the 7-D OSC_POSE deltas. Evaluation: the batched evaluator on the
+MJX Lift, 400 steps (robomimic's rollout horizon), success = cube lifted.
+
+Result: recorded in benchmarks/RESULTS.md once measured on the GPU.
+"""
+
+from __future__ import annotations
+
+import os
+import pathlib
+
+import ml_collections
+
+from experiments import _base
+
+VARIANTS = ("default", "smoke")
+TASK = "lift"
+OBS_KEYS = ("object", "robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos")
+
+
+def default_hdf5(task: str = TASK) -> str:
+  """EJAX_<TASK>_HDF5, else ~/.cache/ejax/data/<task>_mjx_200.hdf5 (where the docstring's command puts it)."""
+  env = os.environ.get(f"EJAX_{task.upper()}_HDF5")
+  return env or str(pathlib.Path("~/.cache/ejax/data").expanduser() / f"{task}_mjx_200.hdf5")
+
+
+def robomimic_config(task: str, variant: str) -> ml_collections.ConfigDict:
+  """The low-dim robomimic-task config shared by lift / can / square."""
+  cfg = _base.base_config()
+  cfg.data.format = "robomimic_hdf5"
+  cfg.data.path = default_hdf5(task)
+  cfg.data.make_command = f"python -m ejax.data.generate --task {task} --num 200 --out {cfg.data.path}"
+  cfg.data.obs_keys = OBS_KEYS
+  cfg.data.action_key = "actions"
+  cfg.data.filter_key = "mask/train"
+  cfg.data.val_ratio = 0.02
+  cfg.train.num_epochs = 1000
+  cfg.train.steps_per_call = 10
+  cfg.eval.enabled = True
+  cfg.eval.env = task
+  cfg.eval.num_envs = 1000
+  cfg.eval.max_steps = 400
+  cfg.eval.record_episodes = 0  # no renderer for the arm tasks yet
+  if variant == "smoke":
+    cfg.model.width = 32
+    cfg.model.depth = 1
+    cfg.model.num_heads = 2
+    cfg.model.head_width = 64
+    cfg.model.head_depth = 1
+    cfg.model.noise_dim = 8
+    cfg.train.batch_size = 32
+    cfg.train.num_epochs = 0
+    cfg.train.num_steps = 10
+    cfg.train.steps_per_call = 5
+    cfg.train.log_every = 5
+    cfg.train.ckpt_every = 10
+    cfg.train.val_every = 10
+    cfg.optim.warmup_steps = 5
+    cfg.eval.num_envs = 2
+    cfg.eval.max_steps = 8
+  return cfg
+
+
+def get_config(variant: str = "default") -> ml_collections.ConfigDict:
+  return robomimic_config(TASK, variant)

@@ -1,0 +1,171 @@
+"""Robomimic Lift on MJX: physics parity with CPU MuJoCo, OSC tracking, observation keys, the generated
+HDF5 read back by the Robomimic reader, and the lift:smoke experiment end to end (CPU, tiny batches)."""
+
+import json
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+from mujoco import mjx
+
+from ejax import config, train
+from ejax.data import generate, robomimic_hdf5
+from envs import registry
+from envs.robomimic import lift, osc, panda
+
+
+@pytest.fixture(scope="module")
+def env():
+  return lift.Lift(max_steps=50)
+
+
+def test_registry_makes_lift_and_names_known_tasks():
+  assert isinstance(registry.make("lift", max_steps=7), lift.Lift)
+  with pytest.raises(KeyError, match="known: .*'lift'"):
+    registry.make("lfit")
+
+
+def test_mjx_matches_cpu_mujoco_on_a_grasp(env):
+  """The cube held between closing fingers under gravity, arm under constant gravity-compensating torques:
+  50 substeps (0.25 s) of mjx.step against mj_step, contacts (pads, table) included."""
+  m = env.mj_model
+  d = mujoco.MjData(m)
+  d.qpos[:] = np.asarray(env.initial_qpos(jnp.zeros(7 + lift.Lift.INIT_DIM)))
+  d.qpos[panda.FINGERS] = [0.03, -0.03]
+  mujoco.mj_forward(m, d)
+  d.qpos[lift.CUBE_QPOS][:3] = d.site_xpos[env.eef_site]  # cube between the open fingers
+  d.qpos[lift.CUBE_QPOS][3:] = [np.cos(0.1), 0, 0, np.sin(0.1)]
+  mujoco.mj_forward(m, d)
+  d.ctrl[:7] = d.qfrc_bias[:7]
+  d.ctrl[panda.FINGERS] = [0.0, 0.0]  # close
+  dx = mjx.put_data(m, d)
+  mx = mjx.put_model(m)
+
+  def run(dx):
+    return jax.lax.scan(lambda x, _: (mjx.step(mx, x), mjx.step(mx, x).qpos), dx, None, length=50)[1]
+
+  qpos_mjx = np.asarray(jax.jit(run, compiler_options=env.compiler_options)(dx))
+  qpos_mj = []
+  for _ in range(50):
+    mujoco.mj_step(m, d)
+    qpos_mj.append(d.qpos.copy())
+  qpos_mj = np.stack(qpos_mj)
+  moved = np.abs(qpos_mj[-1] - qpos_mj[0])
+  assert moved[panda.FINGERS].max() > 0.005  # the fingers did close onto the cube
+  err = np.abs(qpos_mjx - qpos_mj)
+  assert err[:, :9].max() < 2e-3, err[:, :9].max()          # joints (rad / m)
+  assert err[:, 9:12].max() < 2e-3, err[:, 9:12].max()      # cube position (m)
+
+
+def test_axis_angle_round_trip_and_goal_scaling():
+  aa_3 = jnp.array([0.2, -0.1, 0.3])
+  np.testing.assert_allclose(osc.mat_to_axisangle(osc.axisangle_to_mat(aa_3)), aa_3, atol=1e-5)
+  r = osc.axisangle_to_mat(aa_3)
+  np.testing.assert_allclose(osc.quat_wxyz_to_mat(osc.mat_to_quat_wxyz(r)), r, atol=1e-5)
+  pos_3, mat_3x3 = osc.set_goal(jnp.zeros(3), jnp.eye(3), jnp.array([1.0, -2.0, 0.5, 0.0, 0.0, 1.0]))
+  np.testing.assert_allclose(pos_3, [0.05, -0.05, 0.025], atol=1e-6)  # scaled by 0.05, clipped to [-1, 1]
+  np.testing.assert_allclose(mat_3x3, osc.axisangle_to_mat(jnp.array([0.0, 0.0, 0.5])), atol=1e-6)
+  np.testing.assert_allclose(osc.orientation_error(r, jnp.eye(3)), aa_3, atol=2e-2)  # small-angle
+
+
+@pytest.fixture(scope="module")
+def tracked(env):
+  """From the initial pose, steer toward a target pose offset by (3, -2, -4) cm and 0.3 rad about z with
+  robomimic delta actions (a = error / output_max each step) for 30 steps (1.5 s)."""
+  state = env.reset_to(jnp.zeros(7 + lift.Lift.INIT_DIM))
+  pos0_3, mat0_3x3 = env.eef_pose(state.data)
+  target_3 = pos0_3 + jnp.array([0.03, -0.02, -0.04])
+  target_mat = osc.axisangle_to_mat(jnp.array([0.0, 0.0, 0.3])) @ mat0_3x3
+
+  def body(state, _):
+    pos_3, mat_3x3 = env.eef_pose(state.data)
+    rot_3 = osc.mat_to_axisangle(target_mat @ mat_3x3.T)
+    a_7 = jnp.concatenate([(target_3 - pos_3) / osc.POS_SCALE, rot_3 / osc.ROT_SCALE, jnp.ones(1)])
+    state = env.step(state, a_7)
+    return state, (env.eef_pose(state.data)[0], state.obs)
+
+  final, (pos_Tx3, obs) = jax.jit(lambda s: jax.lax.scan(body, s, None, length=30),
+                                  compiler_options=env.compiler_options)(state)
+  return state, final, target_3, target_mat, pos_Tx3, obs
+
+
+def test_osc_reaches_a_commanded_delta_pose(env, tracked):
+  start, final, target_3, target_mat, pos_Tx3, _ = tracked
+  pos_3, mat_3x3 = env.eef_pose(final.data)
+  assert float(jnp.linalg.norm(pos_3 - target_3)) < 0.004
+  assert float(jnp.linalg.norm(osc.mat_to_axisangle(target_mat @ mat_3x3.T))) < 0.03
+  first_step = float(jnp.linalg.norm(pos_Tx3[0] - env.eef_pose(start.data)[0]))
+  assert 0.002 < first_step < 0.03  # critically damped: part of the way in one 50 ms step, no jump
+
+
+def test_observations_use_robomimic_keys(env, tracked):
+  start, final, *_, obs = tracked
+  for key, shape in env.observation_shapes.items():
+    assert start.obs[key].shape == shape, key
+  np.testing.assert_allclose(jnp.linalg.norm(start.obs["robot0_eef_quat"]), 1.0, atol=1e-5)
+  np.testing.assert_allclose(start.obs["robot0_gripper_qpos"], [0.02, -0.02], atol=1e-4)
+  cube = start.obs["object"]
+  np.testing.assert_allclose(cube[7:], start.obs["robot0_eef_pos"] - cube[:3], atol=1e-6)
+  assert obs["robot0_gripper_qpos"][-1, 0] < 0.005  # gripper command +1 closed the empty gripper
+  assert int(final.info["steps"]) == 30 and not bool(final.done)
+
+
+def _fake_trace(n_steps=6, num=3):
+  rng = np.random.default_rng(0)
+  obs = {"object": rng.normal(size=(n_steps, num, 10)).astype(np.float32),
+         "robot0_eef_pos": rng.normal(size=(n_steps, num, 3)).astype(np.float32)}
+  return {"obs": obs, "actions": rng.uniform(-1, 1, (n_steps, num, 7)).astype(np.float32),
+          "states": rng.normal(size=(n_steps, num, 32)).astype(np.float32),
+          "rewards": np.zeros((n_steps, num), np.float32)}
+
+
+def test_generated_demos_are_cut_at_success_and_read_back(tmp_path, env):
+  trace = _fake_trace()
+  ds, kept = generate.successful_episodes(trace, np.array([1.0, 0.0, 1.0]), np.array([4, 6, 5]), num=5)
+  assert list(kept) == [0, 2] and list(ds.lengths) == [4, 5]
+  path = robomimic_hdf5.write(tmp_path / "lift.hdf5", ds, env_args=generate.env_args("lift", env),
+                              masks=generate.split_masks(2, seed=0))
+  back = robomimic_hdf5.read(path, ["object", "robot0_eef_pos"], filter_key="mask/train",
+                             optional=["states", "rewards", "dones"])
+  assert back.meta["env_args"]["env_name"] == "Lift" and back.meta["masks"] == ["train", "valid"]
+  assert back.meta["env_args"]["env_kwargs"]["controller_configs"]["kp"] == 150
+  full = robomimic_hdf5.read(path, ["object"], optional=["dones"])
+  np.testing.assert_array_equal(full.episode(1)["actions"], trace["actions"][:5, 2])
+  assert full.episode(0)["dones"].tolist() == [0, 0, 0, 1]
+  assert back.num_episodes == 1
+
+
+def test_generate_cli_rejects_unknown_task(tmp_path, capsys):
+  assert generate.main(["--task", "nope", "--num", "1", "--out", str(tmp_path / "x.hdf5")]) == 2
+  assert "known: ['lift']" in capsys.readouterr().err
+
+
+def _write_demo_file(path, num=3, steps=12):
+  """A small file with the Lift keys (random values; the smoke test checks plumbing, not learning)."""
+  from ejax.data import episodes
+  rng = np.random.default_rng(1)
+  shapes = {"object": 10, "robot0_eef_pos": 3, "robot0_eef_quat": 4, "robot0_gripper_qpos": 2}
+  eps = [{"actions": rng.uniform(-1, 1, (steps, 7)),
+          **{f"obs/{k}": rng.normal(size=(steps, d)).astype(np.float32) for k, d in shapes.items()}}
+         for _ in range(num)]
+  ds = episodes.from_episodes(eps, "test")
+  return robomimic_hdf5.write(path, ds, masks={"train": [f"demo_{i}" for i in range(num)]})
+
+
+def test_lift_smoke_config_trains_and_evaluates_in_the_mjx_env(tmp_path):
+  data = _write_demo_file(tmp_path / "lift.hdf5")
+  cfg = config.apply_overrides(config.load("lift:smoke"), [f"data.path={data}"])
+  _, state = train.train(cfg, tmp_path / "run", progress=False)
+  report = json.loads((tmp_path / "run" / "report.json").read_text())
+  final = report["final_eval"]
+  assert final["episodes"] == 2 and final["nonfinite"] == 0
+  assert final["mean_length"] == 8  # nothing lifted by a random policy in 8 steps: ran to the limit
+  assert int(state.step) == 10
+
+
+def test_missing_lift_data_says_how_to_generate_it(tmp_path, capsys):
+  missing = tmp_path / "none.hdf5"
+  assert train.main(["--exp", "lift:smoke", "--set", f"data.path={missing}", "--workdir", str(tmp_path)]) == 2
+  assert "python -m ejax.data.generate --task lift" in capsys.readouterr().err

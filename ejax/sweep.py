@@ -12,7 +12,7 @@ re-planning round runs each group's policy on its slice; the env (whose compile 
 CPU) is compiled once per study, not once per group.
 
     trained = [sweep.train_group(cfg, seeds=(0, 1, 2), scalars={"loss.alpha": (0.5, 1.0, 1.5, 2.0)})]
-    results = sweep.evaluate_groups(trained, num_episodes=500, key=jax.random.key(0))
+    results, _, timing = sweep.evaluate_groups(trained, num_episodes=500, key=jax.random.key(0))
     rows = sweep.table(trained, results)        # one row per (group, variant): mean over seeds, 95% CIs
 """
 

@@ -6,11 +6,12 @@ import functools
 from typing import Any, Callable
 
 from envs.pusht import env as pusht_env
-from envs.robomimic import lift
+from envs.robomimic import can, lift
 
 ENVS: dict[str, Callable[..., Any]] = {
   "pusht": pusht_env.PushT,
   "lift": lift.Lift,
+  "can": can.Can,
   "pusht_image": functools.partial(pusht_env.PushT, pixels=True),  # + obs["pixels"], rendered in-graph
 }
 

@@ -56,6 +56,7 @@ class Lift(task.ArmTask):
   def success(self, data: mjx.Data) -> jax.Array:
     return self.cube_pose(data)[0][2] > TABLE_TOP + LIFT_MARGIN
 
-  def object_obs(self, data: mjx.Data, eef_pos_3) -> jax.Array:
+  def object_obs(self, data: mjx.Data, eef_pos_3, eef_mat_3x3) -> jax.Array:
+    del eef_mat_3x3
     pos_3, quat_wxyz = self.cube_pose(data)
     return jnp.concatenate([pos_3, task.quat_wxyz_to_xyzw(quat_wxyz), eef_pos_3 - pos_3])

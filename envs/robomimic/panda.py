@@ -21,8 +21,9 @@ import numpy as np
 HOME_QPOS_7 = np.array([0.0, np.pi / 16.0, 0.0, -np.pi / 2.0 - np.pi / 3.0, 0.0, np.pi - 0.2, np.pi / 4.0])
 INIT_NOISE = 0.02
 # robosuite's placement of the Panda beside a table of length 0.8 (base_xpos_offset -0.16 - 0.4), on its
-# mount 0.912 m high.
+# mount 0.912 m high; beside the bins arena (PickPlace) its offset is (-0.5, -0.1).
 BASE_POS_3 = np.array([-0.56, 0.0, 0.912])
+BINS_BASE_POS_3 = np.array([-0.5, -0.1, 0.912])
 TORQUE_LIMIT_7 = np.array([87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0])
 FINGER_RANGE = 0.04  # each finger travels 0..0.04 m (finger_joint2 0..-0.04)
 TCP_OFFSET = 0.1034  # Franka's hand TCP: 0.1034 m from the flange along the hand's z axis
@@ -136,10 +137,10 @@ PAD_GEOMS = ("left_pad", "right_pad")
 
 
 def scene_xml(name: str, objects_xml: str, pairs_xml: str, timestep: float, iterations: int,
-              ls_iterations: int) -> str:
+              ls_iterations: int, base_pos_3=BASE_POS_3) -> str:
   """A whole scene: the arm at robosuite's base pose, then the task's bodies (after the robot, so the
   robot's qpos/dofs come first) and contact pairs."""
-  arm = _ARM.format(base=" ".join(f"{v:g}" for v in BASE_POS_3), tcp=TCP_OFFSET, finger=FINGER_RANGE)
+  arm = _ARM.format(base=" ".join(f"{v:g}" for v in base_pos_3), tcp=TCP_OFFSET, finger=FINGER_RANGE)
   return _TEMPLATE.format(name=name, timestep=timestep, iterations=iterations, ls_iterations=ls_iterations,
                           arm=arm, objects=objects_xml, pairs=pairs_xml, actuators=_ACTUATORS)
 

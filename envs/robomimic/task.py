@@ -42,9 +42,10 @@ def compiler_options() -> dict:
 class ArmTask:
   """Base of the robomimic tasks. Subclasses set NAME, OBJECT_DIM, INIT_DIM and implement
   objects_xml(), pairs_xml(), sample_object_init(key), place_objects(qpos, init), success(data),
-  object_obs(data, eef_pos_3)."""
+  object_obs(data, eef_pos_3, eef_mat_3x3)."""
 
   NAME = ""
+  BASE_POS_3 = panda.BASE_POS_3
   OBJECT_DIM = 0
   INIT_DIM = 0  # object parameters in the initial-state vector
 
@@ -70,7 +71,7 @@ class ArmTask:
 
   def load_mj_model(self, solver_iterations: int = 6, ls_iterations: int = 6) -> mujoco.MjModel:
     xml = panda.scene_xml(self.NAME, self.objects_xml(), self.pairs_xml(), CONTROL_DT / self.n_substeps,
-                          solver_iterations, ls_iterations)
+                          solver_iterations, ls_iterations, self.BASE_POS_3)
     return mujoco.MjModel.from_xml_string(xml)
 
   # -- reset ---------------------------------------------------------------------------------------
@@ -195,7 +196,7 @@ class ArmTask:
       "robot0_gripper_qvel": data.qvel[panda.FINGERS],
       "robot0_joint_pos": q_7, "robot0_joint_pos_cos": jnp.cos(q_7), "robot0_joint_pos_sin": jnp.sin(q_7),
       "robot0_joint_vel": v_7,
-      "object": self.object_obs(data, eef_pos_3),
+      "object": self.object_obs(data, eef_pos_3, eef_mat_3x3),
     }
 
   # -- task hooks ----------------------------------------------------------------------------------
@@ -214,8 +215,14 @@ class ArmTask:
   def success(self, data: mjx.Data) -> jax.Array:
     raise NotImplementedError
 
-  def object_obs(self, data: mjx.Data, eef_pos_3) -> jax.Array:
+  def object_obs(self, data: mjx.Data, eef_pos_3, eef_mat_3x3) -> jax.Array:
     raise NotImplementedError
+
+
+def relative_pose(eef_pos_3, eef_mat_3x3, obj_pos_3, obj_mat_3x3):
+  """The object's pose in the end-effector frame (robosuite's obj_to_eef pos / quat xyzw)."""
+  rel_pos_3 = eef_mat_3x3.T @ (obj_pos_3 - eef_pos_3)
+  return rel_pos_3, quat_wxyz_to_xyzw(osc.mat_to_quat_wxyz(eef_mat_3x3.T @ obj_mat_3x3))
 
 
 def quat_wxyz_to_xyzw(q_4):

@@ -93,27 +93,43 @@ def env_args(task: str, env) -> dict:
   }
 
 
-def generate(task: str, num: int, attempts: int, seed: int = 0, max_steps: int = 400):
-  """-> (Dataset of the first `num` successful demos, None if none succeeded; env; summary dict)."""
+def generate(task: str, num: int, attempts: int, seed: int = 0, max_steps: int = 400, chunk: int = 0,
+             progress: bool = False):
+  """-> (Dataset of the first `num` successful demos, None if none succeeded; env; summary dict).
+
+  chunk > 0 runs the attempts as batches of `chunk` episodes through one compiled graph (batch c draws
+  from fold_in(key(seed), c)): the same work in less memory, with progress between batches."""
   from envs import registry
   from envs.robomimic import experts
   init_fn, act_fn = experts.make(task)
   env = registry.make(task, max_steps=max_steps)
   rollout = jax.jit(make_expert_rollout(env, init_fn, act_fn, max_steps), static_argnums=1,
                     compiler_options=getattr(env, "compiler_options", None))
+  chunk = chunk or attempts
   t0 = time.perf_counter()
-  trace, state = jax.block_until_ready(rollout(jax.random.key(seed), attempts))
+  parts = []
+  for c in range(-(-attempts // chunk)):
+    key = jax.random.key(seed) if chunk == attempts else jax.random.fold_in(jax.random.key(seed), c)
+    trace, state = jax.device_get(jax.block_until_ready(rollout(key, chunk)))
+    parts.append((trace, state.metrics["max_reward"], state.info["steps"], state.metrics["nonfinite"]))
+    if progress:
+      done = sum(len(p[1]) for p in parts)
+      ok = sum(float(np.sum(p[1])) for p in parts)
+      print(f"  {done} episodes, {ok:.0f} successes, {time.perf_counter() - t0:.0f} s", file=sys.stderr,
+            flush=True)
   wall = time.perf_counter() - t0
-  trace, state = jax.device_get((trace, state))
-  success_N = np.asarray(state.metrics["max_reward"])
-  length_N = np.asarray(state.info["steps"])
+  # steps axis first in the trace: concatenate batches along the episode axis (1), pad steps to max_steps
+  trace = jax.tree.map(lambda *xs: np.concatenate(xs, axis=1)[:, :attempts], *[p[0] for p in parts])
+  success_N = np.concatenate([p[1] for p in parts])[:attempts]
+  length_N = np.concatenate([p[2] for p in parts])[:attempts]
+  nonfinite_N = np.concatenate([p[3] for p in parts])[:attempts]
   ds = successful_episodes(trace, success_N, length_N, num)[0] if success_N.any() else None
   from ejax import evaluate
   lo, hi = evaluate.confidence_interval(success_N)
   summary = {"task": task, "attempts": attempts, "success_rate": float(success_N.mean()),
              "success_ci95": [lo, hi], "successes": int(success_N.sum()),
              "mean_success_length": float(length_N[success_N > 0].mean()) if success_N.any() else None,
-             "nonfinite": int(np.sum(np.asarray(state.metrics["nonfinite"]) > 0)),
+             "nonfinite": int(np.sum(nonfinite_N > 0)), "chunk": chunk,
              "max_steps": max_steps, "seed": seed, "wall_s_with_compile": wall,
              "device": str(jax.devices()[0].device_kind)}
   return ds, env, summary
@@ -136,6 +152,7 @@ def parse_args(argv):
   p.add_argument("--attempts", type=int, default=0, help="expert episodes run (default: 1.25 num + 8)")
   p.add_argument("--max-steps", type=int, default=400)
   p.add_argument("--seed", type=int, default=0)
+  p.add_argument("--chunk", type=int, default=0, help="episodes per compiled batch (default: all at once)")
   p.add_argument("--summary", default=None, help="also write the summary JSON here")
   return p.parse_args(argv)
 
@@ -148,7 +165,8 @@ def main(argv=None) -> int:
           file=sys.stderr)
     return 2
   attempts = args.attempts or int(np.ceil(1.25 * args.num)) + 8
-  ds, env, summary = generate(args.task, args.num, attempts, args.seed, args.max_steps)
+  ds, env, summary = generate(args.task, args.num, attempts, args.seed, args.max_steps, args.chunk,
+                              progress=True)
   print(json.dumps(summary, indent=2))
   got = ds.num_episodes if ds is not None else 0
   if got < args.num:

@@ -92,6 +92,9 @@ def lift_act(obs, es, key):
 # -- Can -------------------------------------------------------------------------------------------
 C_APPROACH, C_DESCEND, C_GRASP, C_LIFT, C_CARRY, C_LOWER = range(6)
 CARRY_Z = 1.02
+# Where the can is put down: inside its quadrant (x in (0.1, 0.295), y in (0.28, 0.525)) on the side nearer
+# the arm; the quadrant's far corner is at the edge of the Panda's reach with the gripper pointing down.
+DROP_XY = (0.145, 0.34)
 
 
 def can_init(key):
@@ -99,10 +102,11 @@ def can_init(key):
   u = lambda k, lo, hi, shape=(): jax.random.uniform(k, shape, minval=lo, maxval=hi)
   return {
     "phase": jnp.zeros((), jnp.int32), "timer": jnp.zeros((), jnp.int32),
-    "hover": u(ks[0], 0.04, 0.10), "gain": u(ks[1], 0.6, 1.4), "depth": u(ks[2], -0.01, 0.01),
+    # grasp on the upper part of the can's straight side: below ~+0.9 cm the hand's body meets its top
+    "hover": u(ks[0], 0.04, 0.10), "gain": u(ks[1], 0.6, 1.4), "depth": u(ks[2], 0.010, 0.018),
     "squeeze": jax.random.randint(ks[3], (), 6, 12), "yaw": u(ks[4], -0.6, 0.6),
     "noise": u(ks[5], 0.0, 0.15), "carry_z": u(ks[6], CARRY_Z - 0.02, CARRY_Z + 0.04),
-    "drop_xy": u(ks[7], -0.03, 0.03, (2,)), "grasp_pos": jnp.zeros(3),
+    "drop_xy": u(ks[7], -0.015, 0.015, (2,)), "grasp_pos": jnp.zeros(3),
   }
 
 
@@ -112,14 +116,14 @@ def can_act(obs, es, key):
   can_3 = obs["object"][:3]
   target_mat = rz(es["yaw"]) @ DOWN_3x3
   phase, timer = es["phase"], es["timer"]
-  drop_xy = jnp.array(can_task.TARGET_CENTRE_2) + es["drop_xy"]
+  drop_xy = jnp.array(DROP_XY) + es["drop_xy"]
   targets = [
     can_3 + jnp.array([0.0, 0.0, es["hover"]]),
     can_3 + jnp.array([0.0, 0.0, es["depth"]]),
     es["grasp_pos"],
     jnp.concatenate([es["grasp_pos"][:2], es["carry_z"][None]]),
     jnp.concatenate([drop_xy, es["carry_z"][None]]),
-    jnp.concatenate([drop_xy, jnp.array([can_task.FLOOR + can_task.CAN_HALF_HEIGHT + 0.01])]),
+    jnp.concatenate([drop_xy, (can_task.FLOOR + can_task.CAN_HALF_HEIGHT - 0.005 + es["depth"])[None]]),
   ]
   target_3 = jnp.select([phase == i for i in range(5)], targets[:5], targets[5])
   action_6, rot_err = pose_action(eef_pos_3, eef_quat, target_3, target_mat, es["gain"], es["gain"])
@@ -130,7 +134,7 @@ def can_act(obs, es, key):
   advance = jnp.select(
     [phase == C_APPROACH, phase == C_DESCEND, phase == C_GRASP, phase == C_LIFT, phase == C_CARRY],
     [(dist < 0.02) & (rot_err < 0.1), (xy_dist < 0.008) & (dist < 0.012), timer >= es["squeeze"],
-     eef_pos_3[2] > es["carry_z"] - 0.03, xy_dist < 0.03], False)
+     eef_pos_3[2] > es["carry_z"] - 0.03, xy_dist < 0.025], False)
   es = dict(es, phase=jnp.minimum(phase + advance.astype(jnp.int32), C_LOWER),
             timer=jnp.where(advance, 0, timer + 1),
             grasp_pos=jnp.where((phase == C_DESCEND) & advance, eef_pos_3, es["grasp_pos"]))

@@ -1,0 +1,21 @@
+"""robomimic Can (PickPlaceCan, MJX port in envs/robomimic/can.py) from low-dim observations, Energy Policy.
+
+    python -m ejax.data.generate --task can --num 200 --out ~/.cache/ejax/data/can_mjx_200.hdf5
+    python -m ejax.train --exp can
+    python -m ejax.train --exp can:smoke
+
+Same settings as experiments/lift.py (robomimic low-dim keys; `object` is 14-D here), evaluated on the
+MJX Can for 400 steps. Result: recorded in benchmarks/RESULTS.md once measured on the GPU.
+"""
+
+from __future__ import annotations
+
+import ml_collections
+
+from experiments import lift
+
+VARIANTS = ("default", "smoke")
+
+
+def get_config(variant: str = "default") -> ml_collections.ConfigDict:
+  return lift.robomimic_config("can", variant)

@@ -1,8 +1,13 @@
 """Every notebook in notebooks/ runs top to bottom headless, at the smoke size, in a fresh python3 kernel;
-a failing cell fails the test (nbclient raises CellExecutionError with the cell and its traceback)."""
+a failing cell fails the test (the runner exits 1 with nbclient's CellExecutionError: the cell and its
+traceback)."""
 
 import json
+import os
 import pathlib
+import subprocess
+import sys
+import time
 
 import pytest
 
@@ -14,24 +19,50 @@ NOTEBOOKS = sorted((REPO / "notebooks").glob("*.ipynb"))
 # Smoke numbers mean nothing, so the kernel's XLA skips its slow optimisations: compiling is most of the
 # smoke run's time (the PushT env alone is ~25 s per evaluation graph on this CPU).
 FAST_COMPILE = "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true"
+PARALLEL = 2  # compiling is single-threaded: two notebooks at once use both cores of the CI machine
 
 
 def test_the_issue_s_notebooks_are_there():
   assert {p.stem for p in NOTEBOOKS} >= EXPECTED
 
 
+@pytest.fixture(scope="module")
+def executed(pusht_zarr, tmp_path_factory):
+  """Each notebook executed (copies, outputs saved) by ``python -m ejax.notebooks --runner jupyter``, two
+  at a time: {stem: (exit status, log tail, executed notebook or None, seconds)}."""
+  out = tmp_path_factory.mktemp("notebooks")
+  env = dict(os.environ, EJAX_NOTEBOOK_SIZE="smoke", EJAX_PUSHT_ZARR=str(pusht_zarr), XLA_FLAGS=FAST_COMPILE)
+  pending, running, done = list(NOTEBOOKS), {}, {}
+  while pending or running:
+    while pending and len(running) < PARALLEL:
+      src = pending.pop(0)
+      copy = out / src.name
+      copy.write_text(src.read_text())
+      log = open(out / f"{src.stem}.log", "w")
+      cmd = [sys.executable, "-m", "ejax.notebooks", "--runner", "jupyter", "--inplace", str(copy)]
+      running[src.stem] = (subprocess.Popen(cmd, cwd=REPO, env=env, stdout=log, stderr=subprocess.STDOUT),
+                           copy, log, time.monotonic())
+    for stem, (proc, copy, log, t0) in list(running.items()):
+      if proc.poll() is not None:
+        log.close()
+        tail = (out / f"{stem}.log").read_text()[-4000:]
+        nb = json.loads(copy.read_text()) if proc.returncode == 0 else None
+        done[stem] = (proc.returncode, tail, nb, time.monotonic() - t0)
+        del running[stem]
+    time.sleep(0.5)
+  return done
+
+
 @pytest.mark.slow
-@pytest.mark.timeout(900)
+@pytest.mark.timeout(1200)
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
-def test_notebook_runs_headless_at_smoke_size(path, pusht_zarr, monkeypatch):
-  monkeypatch.setenv("EJAX_NOTEBOOK_SIZE", "smoke")
-  monkeypatch.setenv("EJAX_PUSHT_ZARR", str(pusht_zarr))
-  monkeypatch.setenv("XLA_FLAGS", FAST_COMPILE)
-  nb, _ = notebooks.execute(path, runner="jupyter")
-  code = [c for c in nb.cells if c.cell_type == "code"]
-  assert code and all(c.execution_count for c in code)
-  outputs = [o for c in code for o in c.outputs]
-  assert not [o for o in outputs if o.output_type == "error"]
+def test_notebook_runs_headless_at_smoke_size(path, executed):
+  status, tail, nb, _ = executed[path.stem]
+  assert status == 0, tail
+  code = [c for c in nb["cells"] if c["cell_type"] == "code"]
+  assert code and all(c["execution_count"] for c in code)
+  outputs = [o for c in code for o in c["outputs"]]
+  assert not [o for o in outputs if o["output_type"] == "error"]
   assert any("image/png" in o.get("data", {}) for o in outputs), "no plot was drawn"
 
 

@@ -157,15 +157,16 @@ def evaluate_groups(groups: Sequence[Trained], num_episodes: int, key: jax.Array
     p, q = g.policy, g0.policy
     if (p.obs_keys, p.obs_horizon, p.n_action_steps) != (q.obs_keys, q.obs_horizon, q.n_action_steps):
       raise ValueError(f"group {g.name!r} observes or executes differently from {g0.name!r}")
+  env = evaluate.make_env(g0.cfg)
   if init_Ex5 is None:
     seed_start = g0.cfg.eval.seed_start if seed_start is None else seed_start
-    init_Ex5 = evaluate.initial_states(num_episodes, seed_start)
+    init_Ex5 = evaluate.initial_states(num_episodes, seed_start, env)
   init_Ex5 = np.asarray(init_Ex5, np.float32)
   episodes = len(init_Ex5)
   sizes = [len(g.variants) for g in groups]
   init_Nx5 = jnp.asarray(np.tile(init_Ex5, (sum(sizes), 1)))
   max_steps = max_steps or g0.cfg.eval.max_steps
-  rollout = evaluate.make_rollout(evaluate.make_env(g0.cfg), _group_act_fn(groups, episodes),
+  rollout = evaluate.make_rollout(env, _group_act_fn(groups, episodes),
                                   g0.policy.obs_vector, g0.policy.obs_horizon, g0.policy.n_action_steps,
                                   max_steps, record=len(init_Nx5) if record else 0)
   params = [g.params_K for g in groups]

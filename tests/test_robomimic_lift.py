@@ -8,7 +8,6 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
-from mujoco import mjx
 
 from ejax import config, train
 from ejax.data import generate, robomimic_hdf5
@@ -25,38 +24,6 @@ def test_registry_makes_lift_and_names_known_tasks():
   assert isinstance(registry.make("lift", max_steps=7), lift.Lift)
   with pytest.raises(KeyError, match="known: .*'lift'"):
     registry.make("lfit")
-
-
-def test_mjx_matches_cpu_mujoco_on_a_grasp(env):
-  """The cube held between closing fingers under gravity, arm under constant gravity-compensating torques:
-  50 substeps (0.25 s) of mjx.step against mj_step, contacts (pads, table) included."""
-  m = env.mj_model
-  d = mujoco.MjData(m)
-  d.qpos[:] = np.asarray(env.initial_qpos(jnp.zeros(7 + lift.Lift.INIT_DIM)))
-  d.qpos[panda.FINGERS] = [0.03, -0.03]
-  mujoco.mj_forward(m, d)
-  d.qpos[lift.CUBE_QPOS][:3] = d.site_xpos[env.eef_site]  # cube between the open fingers
-  d.qpos[lift.CUBE_QPOS][3:] = [np.cos(0.1), 0, 0, np.sin(0.1)]
-  mujoco.mj_forward(m, d)
-  d.ctrl[:7] = d.qfrc_bias[:7]
-  d.ctrl[panda.FINGERS] = [0.0, 0.0]  # close
-  dx = mjx.put_data(m, d)
-  mx = mjx.put_model(m)
-
-  def run(dx):
-    return jax.lax.scan(lambda x, _: (mjx.step(mx, x), mjx.step(mx, x).qpos), dx, None, length=50)[1]
-
-  qpos_mjx = np.asarray(jax.jit(run, compiler_options=env.compiler_options)(dx))
-  qpos_mj = []
-  for _ in range(50):
-    mujoco.mj_step(m, d)
-    qpos_mj.append(d.qpos.copy())
-  qpos_mj = np.stack(qpos_mj)
-  moved = np.abs(qpos_mj[-1] - qpos_mj[0])
-  assert moved[panda.FINGERS].max() > 0.005  # the fingers did close onto the cube
-  err = np.abs(qpos_mjx - qpos_mj)
-  assert err[:, :9].max() < 2e-3, err[:, :9].max()          # joints (rad / m)
-  assert err[:, 9:12].max() < 2e-3, err[:, 9:12].max()      # cube position (m)
 
 
 def test_axis_angle_round_trip_and_goal_scaling():
@@ -84,15 +51,55 @@ def tracked(env):
     rot_3 = osc.mat_to_axisangle(target_mat @ mat_3x3.T)
     a_7 = jnp.concatenate([(target_3 - pos_3) / osc.POS_SCALE, rot_3 / osc.ROT_SCALE, jnp.ones(1)])
     state = env.step(state, a_7)
-    return state, (env.eef_pose(state.data)[0], state.obs)
+    return state, (env.eef_pose(state.data)[0], state.obs, a_7, state.data.qpos)
 
-  final, (pos_Tx3, obs) = jax.jit(lambda s: jax.lax.scan(body, s, None, length=30),
-                                  compiler_options=env.compiler_options)(state)
-  return state, final, target_3, target_mat, pos_Tx3, obs
+  final, (pos_Tx3, obs, act_Tx7, qpos_TxQ) = jax.jit(lambda s: jax.lax.scan(body, s, None, length=30),
+                                                     compiler_options=env.compiler_options)(state)
+  return state, final, target_3, target_mat, pos_Tx3, obs, act_Tx7, qpos_TxQ
+
+
+def _cpu_step(env, m, d, action_7, null_qpos_7):
+  """One control step on CPU MuJoCo: per substep mj_forward, the same OSC (Jacobian from mj_jacSite,
+  mass matrix from mj_fullM) evaluated eagerly, then mj_step."""
+  sid = env.eef_site
+  for i in range(env.n_substeps):
+    mujoco.mj_forward(m, d)
+    pos_3, mat_3x3 = d.site_xpos[sid].copy(), d.site_xmat[sid].reshape(3, 3).copy()
+    if i == 0:
+      goal = osc.set_goal(pos_3, mat_3x3, action_7[:6])
+    jacp, jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+    mujoco.mj_jacSite(m, d, jacp, jacr, sid)
+    mass = np.zeros((m.nv, m.nv))
+    mujoco.mj_fullM(m, d, mass)
+    tau_7 = osc.torques(*goal, pos_3, mat_3x3, np.vstack([jacp[:, :7], jacr[:, :7]]), d.qpos[:7], d.qvel[:7],
+                        mass[:7, :7], d.qfrc_bias[:7], null_qpos_7)
+    d.ctrl[:7] = np.clip(tau_7, -panda.TORQUE_LIMIT_7, panda.TORQUE_LIMIT_7)
+    d.ctrl[panda.FINGERS] = env.gripper_ctrl(d.ctrl[panda.FINGERS], action_7[6])
+    mujoco.mj_step(m, d)
+
+
+def test_mjx_matches_cpu_mujoco_under_the_controller(env, tracked):
+  """The MJX run's 30 actions replayed on CPU MuJoCo (float64, C collision and solver) with the same
+  controller: arm, fingers and the cube resting on the table stay within a millimetre / milliradian."""
+  start, _, _, _, _, _, act_Tx7, qpos_TxQ = tracked
+  m = env.mj_model
+  d = mujoco.MjData(m)
+  d.qpos[:] = np.asarray(start.data.qpos)
+  d.ctrl[:] = np.asarray(start.data.ctrl)
+  null_qpos_7 = np.asarray(start.info["null_qpos"])
+  err = []
+  for t in range(len(act_Tx7)):
+    _cpu_step(env, m, d, np.asarray(act_Tx7[t]), null_qpos_7)
+    err.append(np.abs(d.qpos - np.asarray(qpos_TxQ[t])))
+  err = np.stack(err)
+  assert np.abs(np.asarray(qpos_TxQ[-1] - start.data.qpos))[:7].max() > 0.05  # the arm really moved
+  assert err[:, :7].max() < 2e-3, err[:, :7].max()         # arm joints, rad
+  assert err[:, 7:9].max() < 5e-4, err[:, 7:9].max()       # fingers, m
+  assert err[:, lift.CUBE_QPOS][:, :3].max() < 5e-4        # cube position, m
 
 
 def test_osc_reaches_a_commanded_delta_pose(env, tracked):
-  start, final, target_3, target_mat, pos_Tx3, _ = tracked
+  start, final, target_3, target_mat, pos_Tx3, *_ = tracked
   pos_3, mat_3x3 = env.eef_pose(final.data)
   assert float(jnp.linalg.norm(pos_3 - target_3)) < 0.004
   assert float(jnp.linalg.norm(osc.mat_to_axisangle(target_mat @ mat_3x3.T))) < 0.03
@@ -101,7 +108,7 @@ def test_osc_reaches_a_commanded_delta_pose(env, tracked):
 
 
 def test_observations_use_robomimic_keys(env, tracked):
-  start, final, *_, obs = tracked
+  start, final, _, _, _, obs, _, _ = tracked
   for key, shape in env.observation_shapes.items():
     assert start.obs[key].shape == shape, key
   np.testing.assert_allclose(jnp.linalg.norm(start.obs["robot0_eef_quat"]), 1.0, atol=1e-5)
@@ -139,7 +146,7 @@ def test_generated_demos_are_cut_at_success_and_read_back(tmp_path, env):
 
 def test_generate_cli_rejects_unknown_task(tmp_path, capsys):
   assert generate.main(["--task", "nope", "--num", "1", "--out", str(tmp_path / "x.hdf5")]) == 2
-  assert "known: ['lift']" in capsys.readouterr().err
+  assert "known: [" in (err := capsys.readouterr().err) and "'lift'" in err
 
 
 def _write_demo_file(path, num=3, steps=12):

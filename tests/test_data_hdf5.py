@@ -197,3 +197,13 @@ def test_num_samples_mismatch(tmp_path):
   with h5py.File(path, "a") as f:
     f["data/demo_0"].attrs["num_samples"] = 9
   _raises(["demo_0", "num_samples"], robomimic_hdf5.read, path, ["state"])
+
+
+def test_written_file_has_the_usual_permissions(tmp_path):
+  """The atomic temp file is created 0600; the finished file gets 0666 minus the umask, as open() would."""
+  ds = episodes.Dataset(data={"obs/x": np.zeros((3, 2), np.float32), "actions": np.zeros((3, 2), np.float32)},
+                        episode_ends=np.array([3]), source="test")
+  path = robomimic_hdf5.write(tmp_path / "d.hdf5", ds)
+  umask = os.umask(0)
+  os.umask(umask)
+  assert os.stat(path).st_mode & 0o777 == 0o666 & ~umask

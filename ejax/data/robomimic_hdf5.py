@@ -185,6 +185,9 @@ def write(path: str | os.PathLike, ds: episodes_lib.Dataset, *, env_args: Mappin
         mg = f.create_group("mask")
         for mask, members in masks.items():
           mg.create_dataset(mask, data=np.array([m.encode() for m in members], dtype="S"))
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes the file private (0600); a data file is not
     os.replace(tmp, path)
   except BaseException:
     if os.path.exists(tmp):

@@ -99,3 +99,22 @@ def base_config() -> ml_collections.ConfigDict:
   cfg.run.exp = ""
   cfg.run.variant = ""
   return cfg
+
+
+def smoke(cfg: ml_collections.ConfigDict, num_steps: int) -> ml_collections.ConfigDict:
+  """The tiny model and short run every experiment's ``smoke`` variant shares (seconds on a CPU)."""
+  cfg.model.width = 32
+  cfg.model.depth = 1
+  cfg.model.num_heads = 2
+  cfg.model.head_width = 64
+  cfg.model.head_depth = 1
+  cfg.model.noise_dim = 8
+  cfg.train.batch_size = 32
+  cfg.train.num_epochs = 0
+  cfg.train.num_steps = num_steps
+  cfg.train.steps_per_call = 5
+  cfg.train.log_every = 5
+  cfg.train.ckpt_every = 10
+  cfg.train.val_every = 10
+  cfg.optim.warmup_steps = 5
+  return cfg

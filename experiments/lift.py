@@ -53,20 +53,7 @@ def robomimic_config(task: str, variant: str) -> ml_collections.ConfigDict:
   cfg.eval.max_steps = 400
   cfg.eval.record_episodes = 0  # no renderer for the arm tasks yet
   if variant == "smoke":
-    cfg.model.width = 32
-    cfg.model.depth = 1
-    cfg.model.num_heads = 2
-    cfg.model.head_width = 64
-    cfg.model.head_depth = 1
-    cfg.model.noise_dim = 8
-    cfg.train.batch_size = 32
-    cfg.train.num_epochs = 0
-    cfg.train.num_steps = 10
-    cfg.train.steps_per_call = 5
-    cfg.train.log_every = 5
-    cfg.train.ckpt_every = 10
-    cfg.train.val_every = 10
-    cfg.optim.warmup_steps = 5
+    _base.smoke(cfg, num_steps=10)
     cfg.eval.num_envs = 2
     cfg.eval.max_steps = 8
   return cfg

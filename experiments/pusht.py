@@ -52,21 +52,8 @@ def get_config(variant: str = "default") -> ml_collections.ConfigDict:
   cfg.eval.num_envs = 1000
   cfg.eval.max_steps = 300
   if variant == "smoke":
-    cfg.model.width = 32
-    cfg.model.depth = 1
-    cfg.model.num_heads = 2
-    cfg.model.head_width = 64
-    cfg.model.head_depth = 1
-    cfg.model.noise_dim = 8
+    _base.smoke(cfg, num_steps=20)
     cfg.data.max_train_episodes = 4
-    cfg.train.batch_size = 32
-    cfg.train.num_epochs = 0
-    cfg.train.num_steps = 20
-    cfg.train.steps_per_call = 5
-    cfg.train.log_every = 5
-    cfg.train.ckpt_every = 10
-    cfg.train.val_every = 10
-    cfg.optim.warmup_steps = 5
     cfg.eval.num_envs = 4
     cfg.eval.max_steps = 20
   return cfg

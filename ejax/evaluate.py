@@ -87,26 +87,12 @@ def make_rollout(env, act_fn: ActFn, obs_fn: Callable, obs_horizon: int, n_actio
 
     (state, _), trace = jax.lax.scan(plan, (state, hist_NxTxO), jnp.arange(num_rounds))
     trace = jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:])[:max_steps], trace)
-    results = episode_results(env, state)
+    results = env.episode_results(state)  # the env's own: PushT's coverage-based, a task's success
     if record:
       trace["initial_state"] = init_states_Nx5[:record]
     return results, trace
 
   return rollout
-
-
-def episode_results(env, state) -> dict:
-  """Per-episode outputs of the final batched state: the env's own (``env.episode_results``, e.g. the
-  robomimic tasks'), else PushT's: max reward, success (coverage ever > 0.95), final coverage, length."""
-  if hasattr(env, "episode_results"):
-    return env.episode_results(state)
-  return {
-      "max_reward": state.metrics["max_reward"],
-      "success": (state.metrics["max_coverage"] > 0.95).astype(jnp.float32),
-      "final_coverage": state.metrics["coverage"],
-      "length": state.info["steps"],
-      "nonfinite": state.metrics["nonfinite"],
-  }
 
 
 def confidence_interval(x: np.ndarray, z: float = 1.96) -> tuple[float, float]:
@@ -134,12 +120,12 @@ def summarize(results: dict) -> dict:
 
 
 def initial_states(num_episodes: int, seed_start: int = 100000, env=None) -> np.ndarray:
-  """The env's evaluation episodes (``env.initial_states(num, seed_start)`` where it has one), else
-  Diffusion Policy's PushT test episodes: seeds seed_start, seed_start + 1, ... (host-side RandomState)."""
-  if env is not None and hasattr(env, "initial_states"):
-    return np.asarray(env.initial_states(num_episodes, seed_start), np.float32)
-  from envs.pusht import seeds
-  return seeds.initial_states(seeds.dp_test_seeds(num_episodes, seed_start)).astype(np.float32)
+  """``env``'s evaluation episodes (its ``initial_states``); without an env, PushT's (Diffusion Policy's
+  test seeds seed_start, seed_start + 1, ...)."""
+  if env is None:
+    from envs.pusht import env as pusht_env
+    return pusht_env.PushT.initial_states(num_episodes, seed_start)
+  return np.asarray(env.initial_states(num_episodes, seed_start), np.float32)
 
 
 def make_env(cfg):

@@ -14,6 +14,7 @@ import pytest
 from ejax import config, evaluate, policy, sweep, train
 from ejax.data import normalize
 from ejax.model import policy_net
+from envs.pusht import env as pusht_env
 
 
 def _without_key_bias(params):
@@ -87,6 +88,10 @@ class _DriftEnv:
     metrics = {"max_reward": max_reward, "max_coverage": max_reward, "coverage": reward,
                "nonfinite": jnp.zeros(())}
     return _State(obs, reward, jnp.zeros((), bool), metrics, {"steps": steps})
+
+  # PushT's evaluation episodes and per-episode results (the metric names are PushT's)
+  initial_states = staticmethod(pusht_env.PushT.initial_states)
+  episode_results = pusht_env.PushT.episode_results
 
   def reset_to(self, init_5):
     return self._state(init_5[:2], init_5[2:], jnp.zeros(()), jnp.zeros((), jnp.int32))

@@ -25,7 +25,7 @@ import numpy as np
 from mujoco import mjx
 
 from envs import base
-from envs.pusht import geometry, physics, raster
+from envs.pusht import geometry, physics, raster, seeds
 
 
 class PushT:
@@ -76,6 +76,22 @@ class PushT:
     block_2 = jax.random.randint(key_block, (2,), 100, 400).astype(jnp.float32)
     angle_1 = jax.random.normal(key_angle, (1,)) * 2 * jnp.pi - jnp.pi
     return jnp.concatenate([agent_2, block_2, angle_1])
+
+  @staticmethod
+  def initial_states(num: int, seed_start: int = seeds.DP_TEST_START_SEED) -> np.ndarray:
+    """Diffusion Policy's test episodes: seeds seed_start, seed_start + 1, ... (host-side RandomState)."""
+    return seeds.initial_states(seeds.dp_test_seeds(num, seed_start)).astype(np.float32)
+
+  def episode_results(self, state: base.State) -> dict[str, jax.Array]:
+    """Per-episode outputs of a final (batched) state: max reward (DP's mean_score averages it), success
+    (coverage ever > 0.95), final coverage, length, non-finite flag."""
+    return {
+        "max_reward": state.metrics["max_reward"],
+        "success": (state.metrics["max_coverage"] > 0.95).astype(jnp.float32),
+        "final_coverage": state.metrics["coverage"],
+        "length": state.info["steps"],
+        "nonfinite": state.metrics["nonfinite"],
+    }
 
   def reset(self, key) -> base.State:
     return self.reset_to(self.sample_initial_state(key))

@@ -5,7 +5,10 @@ Energy score with M >= 2 samples a_1..a_M of the same step and target y, for alp
   L = 2 * mean_i ||a_i - y||^alpha  -  mean_{i<j} ||a_i - a_j||^alpha
 
 With M = 2 this is exactly the paper's ||a1 - y||^a + ||a2 - y||^a - ||a1 - a2||^a. It is averaged over
-action steps and the batch. Norms are Euclidean over the action dimension.
+action steps and the batch. Norms are Euclidean over the action dimension (``over="step"``, the paper: a
+proper score of each step's marginal), or over the whole H x A chunk (``over="chunk"``: a proper score of
+the chunk's joint distribution, which only a head whose noise is shared by the chunk's steps can match;
+``model.noise_per_step=False``).
 """
 
 from __future__ import annotations
@@ -26,7 +29,10 @@ def safe_norm_pow(x: jax.Array, alpha: float | jax.Array, axis: int = -1) -> jax
   return jnp.where(positive, safe_sq ** (0.5 * alpha), 0.0)
 
 
-def energy_score(samples_MxBxHxA: jax.Array, target_BxHxA: jax.Array, alpha: float = 1.0
+SCORE_OVER = ("step", "chunk")
+
+
+def energy_score(samples_MxBxHxA: jax.Array, target_BxHxA: jax.Array, alpha: float = 1.0, over: str = "step"
                  ) -> tuple[jax.Array, dict[str, jax.Array]]:
   """Returns (loss, parts) where parts holds the attraction and repulsion terms (batch means)."""
   chex.assert_rank(samples_MxBxHxA, 4)
@@ -34,6 +40,11 @@ def energy_score(samples_MxBxHxA: jax.Array, target_BxHxA: jax.Array, alpha: flo
   num = samples_MxBxHxA.shape[0]
   if num < 2:
     raise ValueError(f"the energy score needs at least 2 samples per step, got {num}")
+  if over not in SCORE_OVER:
+    raise ValueError(f"unknown energy-score norm {over!r}; valid: {SCORE_OVER}")
+  if over == "chunk":  # one vector of H * A numbers per sample: the norm spans the chunk
+    samples_MxBxHxA = samples_MxBxHxA.reshape(samples_MxBxHxA.shape[:2] + (1, -1))
+    target_BxHxA = target_BxHxA.reshape(target_BxHxA.shape[:1] + (1, -1))
   attract_MxBxH = safe_norm_pow(samples_MxBxHxA - target_BxHxA[None], alpha)
   i, j = jnp.triu_indices(num, k=1)
   repulse_PxBxH = safe_norm_pow(samples_MxBxHxA[i] - samples_MxBxHxA[j], alpha)

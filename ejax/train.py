@@ -131,7 +131,8 @@ def loss_fn(net: policy_net.PolicyNet, cfg, params, batch: dict, key: jax.Array,
                               rngs={"dropout": key_drop})
   sample_mse = losses.mse(samples_MxBxHxA[0], batch["action"])
   if cfg.model.head == "energy":
-    loss, parts = losses.energy_score(samples_MxBxHxA, batch["action"], cfg.loss.alpha)
+    loss, parts = losses.energy_score(samples_MxBxHxA, batch["action"], cfg.loss.alpha,
+                                       cfg.loss.get("score_over", "step"))
   else:
     loss, parts = sample_mse, {}
   return loss, {"sample_mse": sample_mse, **parts}

@@ -50,6 +50,7 @@ def base_config() -> ml_collections.ConfigDict:
   cfg.loss = ml_collections.ConfigDict()
   cfg.loss.alpha = 1.0
   cfg.loss.num_samples = 2            # M; 2 is the paper's loss
+  cfg.loss.score_over = "step"        # step (the paper: per-step norm) | chunk (norm over the H x A chunk)
 
   cfg.optim = ml_collections.ConfigDict()
   cfg.optim.lr = 1e-4

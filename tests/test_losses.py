@@ -48,6 +48,21 @@ def test_gradient_finite_when_samples_coincide(alpha):
   np.testing.assert_array_equal(g, 0.0)
 
 
+def test_energy_score_over_chunk_by_hand():
+  # the two steps above, the norm now over the 4 numbers of the chunk:
+  # a1 - y = (3, 0, 0, 0), a2 - y = (0, -4, 0, 4), a1 - a2 = (3, 4, 0, -4)
+  samples = jnp.array([[[[3.0, 4.0], [1.0, 1.0]]], [[[0.0, 0.0], [1.0, 5.0]]]])
+  target = jnp.array([[[0.0, 4.0], [1.0, 1.0]]])
+  loss, parts = losses.energy_score(samples, target, alpha=1.0, over="chunk")
+  np.testing.assert_allclose(loss, 3.0 + 32 ** 0.5 - 41 ** 0.5, rtol=1e-6)
+  np.testing.assert_allclose(parts["repulse"], 41 ** 0.5, rtol=1e-6)
+  # a chunk of one step is the per-step score
+  one = losses.energy_score(samples[:, :, :1], target[:, :1], alpha=1.0, over="chunk")[0]
+  np.testing.assert_allclose(one, losses.energy_score(samples[:, :, :1], target[:, :1], alpha=1.0)[0], rtol=1e-6)
+  with pytest.raises(ValueError, match="valid: \\('step', 'chunk'\\)"):
+    losses.energy_score(samples, target, over="token")
+
+
 def test_needs_two_samples():
   with pytest.raises(ValueError, match="at least 2"):
     losses.energy_score(jnp.zeros((1, 1, 1, 2)), jnp.zeros((1, 1, 2)))

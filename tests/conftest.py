@@ -21,6 +21,14 @@ def _need(path: pathlib.Path, what: str) -> pathlib.Path:
   pytest.skip(msg)
 
 
+MAX_WORKERS = 4  # each worker is a JAX process (~1-2 GB) and compiles on one thread
+
+
+def pytest_xdist_auto_num_workers(config) -> int:
+  """``-n auto`` (pyproject's addopts): one worker per core, at most MAX_WORKERS."""
+  return max(1, min(os.cpu_count() or 1, MAX_WORKERS))
+
+
 @pytest.fixture(scope="session")
 def pusht_zarr() -> pathlib.Path:
   return _need(pathlib.Path(os.environ.get("EJAX_PUSHT_ZARR", DEFAULT_PUSHT)), "PushT zarr")

@@ -45,6 +45,12 @@ class Can(task.ArmTask):
   BASE_POS_3 = panda.BINS_BASE_POS_3
   OBJECT_DIM = 14
   INIT_DIM = 3  # can x, y, yaw
+  # gripper-can contact time constant 0.01 s (MuJoCo's default 0.02; robosuite's can has 0.001, which MuJoCo
+  # clamps to two substeps, 0.01 here): the stiffer pinch penetrates less, and fewer cans slip out of it
+  # while carried (118 -> 123 of the same 128 expert episodes).
+  PAD_FRICTION = "1 1 0.005 0.0001 0.0001"
+  SOLREF = "0.01 1"
+  SOLIMP = None
 
   def objects_xml(self) -> str:
     cyl = CAN_HALF_HEIGHT - CAN_RADIUS
@@ -60,7 +66,9 @@ class Can(task.ArmTask):
     </body>"""
 
   def pairs_xml(self) -> str:
-    return "\n".join([panda.pair("can_base", "floor"), panda.gripper_pairs("can")])
+    return "\n".join([panda.pair("can_base", "floor"),
+                      panda.gripper_pairs("can", pad_friction=self.PAD_FRICTION, solref=self.SOLREF,
+                                          solimp=self.SOLIMP)])
 
   def sample_object_init(self, key) -> jax.Array:
     key_x, key_y, key_yaw = jax.random.split(key, 3)

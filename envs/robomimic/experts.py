@@ -95,6 +95,8 @@ CARRY_Z = 1.02
 # Where the can is put down: inside its quadrant (x in (0.1, 0.295), y in (0.28, 0.525)) on the side nearer
 # the arm; the quadrant's far corner is at the edge of the Panda's reach with the gripper pointing down.
 DROP_XY = (0.145, 0.34)
+GRASP_XY_TOL = 0.004  # close the gripper once the eef is this close (xy) to the can's axis
+NOISE_AT_GRASP = 0.3  # action-noise scale while descending onto the can and closing
 
 
 def can_init(key):
@@ -127,13 +129,16 @@ def can_act(obs, es, key):
   ]
   target_3 = jnp.select([phase == i for i in range(5)], targets[:5], targets[5])
   action_6, rot_err = pose_action(eef_pos_3, eef_quat, target_3, target_mat, es["gain"], es["gain"])
-  action_6 = jnp.clip(action_6 + es["noise"] * jax.random.normal(key, (6,)), -1.0, 1.0)
+  # less noise while the fingers close: the pads are 17 mm wide, and a can pinched off their centre line
+  # (as the 8 mm tolerance and full noise left it) slipped out of the pinch during the carry
+  noise = es["noise"] * jnp.where((phase == C_DESCEND) | (phase == C_GRASP), NOISE_AT_GRASP, 1.0)
+  action_6 = jnp.clip(action_6 + noise * jax.random.normal(key, (6,)), -1.0, 1.0)
   grip = jnp.where(phase >= C_GRASP, 1.0, -1.0)
   err_3 = target_3 - eef_pos_3
   dist, xy_dist = jnp.linalg.norm(err_3), jnp.linalg.norm(err_3[:2])
   advance = jnp.select(
     [phase == C_APPROACH, phase == C_DESCEND, phase == C_GRASP, phase == C_LIFT, phase == C_CARRY],
-    [(dist < 0.02) & (rot_err < 0.1), (xy_dist < 0.008) & (dist < 0.012), timer >= es["squeeze"],
+    [(dist < 0.02) & (rot_err < 0.1), (xy_dist < GRASP_XY_TOL) & (dist < 0.01), timer >= es["squeeze"],
      eef_pos_3[2] > es["carry_z"] - 0.03, xy_dist < 0.025], False)
   es = dict(es, phase=jnp.minimum(phase + advance.astype(jnp.int32), C_LOWER),
             timer=jnp.where(advance, 0, timer + 1),

@@ -145,10 +145,15 @@ def scene_xml(name: str, objects_xml: str, pairs_xml: str, timestep: float, iter
                           arm=arm, objects=objects_xml, pairs=pairs_xml, actuators=_ACTUATORS)
 
 
-def pair(geom1: str, geom2: str, condim: int = 3, friction: str = "1 1 0.005 0.0001 0.0001") -> str:
-  return f'<pair geom1="{geom1}" geom2="{geom2}" condim="{condim}" friction="{friction}"/>'
+def pair(geom1: str, geom2: str, condim: int = 3, friction: str = "1 1 0.005 0.0001 0.0001",
+         solref: str | None = None, solimp: str | None = None) -> str:
+  extra = (f' solref="{solref}"' if solref else "") + (f' solimp="{solimp}"' if solimp else "")
+  return f'<pair geom1="{geom1}" geom2="{geom2}" condim="{condim}" friction="{friction}"{extra}/>'
 
 
-def gripper_pairs(obj_geom: str, condim: int = 4) -> str:
-  """Every gripper geom against one object geom (pads with torsional friction, so a pinch holds)."""
-  return "\n".join(pair(g, obj_geom, condim if g in PAD_GEOMS else 3) for g in GRIPPER_GEOMS)
+def gripper_pairs(obj_geom: str, condim: int = 4, pad_friction: str = "1 1 0.005 0.0001 0.0001",
+                  solref: str | None = None, solimp: str | None = None) -> str:
+  """Every gripper geom against one object geom (pads with torsional friction, so a pinch holds).
+  solref / solimp (MuJoCo's contact softness) apply to every pair when given; defaults: MuJoCo's."""
+  return "\n".join(pair(g, obj_geom, condim, pad_friction, solref, solimp) if g in PAD_GEOMS
+                   else pair(g, obj_geom, 3, solref=solref, solimp=solimp) for g in GRIPPER_GEOMS)

@@ -6,12 +6,13 @@ import functools
 from typing import Any, Callable
 
 from envs.pusht import env as pusht_env
-from envs.robomimic import can, lift
+from envs.robomimic import can, lift, square
 
 ENVS: dict[str, Callable[..., Any]] = {
   "pusht": pusht_env.PushT,
   "lift": lift.Lift,
   "can": can.Can,
+  "square": square.Square,
   "pusht_image": functools.partial(pusht_env.PushT, pixels=True),  # + obs["pixels"], rendered in-graph
 }
 

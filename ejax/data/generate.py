@@ -146,7 +146,7 @@ def split_masks(num: int, seed: int, valid_ratio: float = 0.1) -> dict[str, list
 
 def parse_args(argv):
   p = argparse.ArgumentParser(prog="python -m ejax.data.generate", description=__doc__.splitlines()[0])
-  p.add_argument("--task", required=True, help="lift")
+  p.add_argument("--task", required=True, help="lift, can or square")
   p.add_argument("--num", type=int, required=True, help="successful demonstrations to write")
   p.add_argument("--out", required=True, help="HDF5 file to write")
   p.add_argument("--attempts", type=int, default=0, help="expert episodes run (default: 1.25 num + 8)")

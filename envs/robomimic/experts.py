@@ -146,7 +146,90 @@ def can_act(obs, es, key):
   return jnp.concatenate([action_6, grip[None]]), es
 
 
-EXPERTS = {"lift": (lift_init, lift_act), "can": (can_init, can_act)}
+# -- Square ----------------------------------------------------------------------------------------
+S_APPROACH, S_DESCEND, S_GRASP, S_LIFT, S_CARRY, S_LOWER = range(6)
+
+
+def square_init(key):
+  ks = jax.random.split(key, 9)
+  u = lambda k, lo, hi: jax.random.uniform(k, (), minval=lo, maxval=hi)
+  return {
+    "phase": jnp.zeros((), jnp.int32), "timer": jnp.zeros((), jnp.int32),
+    "hover": u(ks[0], 0.04, 0.10), "gain": u(ks[1], 0.6, 1.4),
+    "depth": u(ks[2], 0.0, 0.005),              # grasp height above the handle's centre
+    "squeeze": jax.random.randint(ks[3], (), 6, 12), "noise": u(ks[4], 0.0, 0.15),
+    # carried with the nut's bottom 2.5-6.5 cm above the peg top (0.95)
+    "carry_z": u(ks[5], 1.00, 1.04),
+    # where along the handle (from the ring centre) the pads close: clear of the ring (its outer face is at
+    # 0.04375, the pads are 8.5 mm half-wide) and of the handle's end (0.07925)
+    "grasp_x": u(ks[6], 0.056, 0.064),
+    "grasp_pos": jnp.zeros(3), "grasp_yaw": jnp.zeros(()), "carry_yaw": jnp.zeros(()),
+    "final_yaw": jnp.zeros(()),
+  }
+
+
+def square_yaws(nut_yaw):
+  """-> (gripper yaw to grasp the handle at, nut yaw to put it on the peg with, gripper yaw then).
+
+  The pads close across the handle (the gripper's finger axis along the nut's y): gripper yaw = nut yaw
+  mod pi, taken in [-pi/2, pi/2). The nut goes onto the peg at the multiple of pi/2 nearest its yaw (the
+  ring is square), except with the handle pointing away from the arm (+x, where the handle's end is past
+  the Panda's reach with the gripper pointing down): then +-pi/2. So the gripper turns by at most pi/2
+  and ends within [-pi/2, pi/2]."""
+  k = jnp.mod(jnp.round(nut_yaw / (jnp.pi / 2)), 4)
+  k = jnp.where(k == 0, jnp.where(wrap(nut_yaw, 2 * jnp.pi) >= 0, 1.0, 3.0), k)
+  final_yaw = k * jnp.pi / 2
+  grasp_yaw = wrap(nut_yaw, jnp.pi)
+  return grasp_yaw, final_yaw, grasp_yaw + wrap(final_yaw - nut_yaw, 2 * jnp.pi)
+
+
+def square_act(obs, es, key):
+  from envs.robomimic import square as sq
+  eef_pos_3, eef_quat = obs["robot0_eef_pos"], obs["robot0_eef_quat"]
+  nut_3, nut_quat = obs["object"][:3], obs["object"][3:7]
+  nut_yaw = yaw_of_quat_xyzw(nut_quat)
+  phase, timer = es["phase"], es["timer"]
+  grasp_yaw, final_yaw, carry_yaw = square_yaws(nut_yaw)
+  handle_xy = nut_3[:2] + es["grasp_x"] * jnp.array([jnp.cos(nut_yaw), jnp.sin(nut_yaw)])
+  # over the peg: the eef where it puts the ring's centre on the peg's axis, from the nut's pose as seen now
+  over_peg_xy = jnp.array(sq.PEG_POS_3[:2]) + (eef_pos_3 - nut_3)[:2]
+  z = lambda v: jnp.reshape(v, (1,))
+  targets = [
+    jnp.concatenate([handle_xy, z(nut_3[2] + es["hover"])]),
+    jnp.concatenate([handle_xy, z(nut_3[2] + es["depth"])]),
+    es["grasp_pos"],
+    jnp.concatenate([es["grasp_pos"][:2], z(es["carry_z"])]),
+    jnp.concatenate([over_peg_xy, z(es["carry_z"])]),
+    # push the nut down the peg: aim the eef so the nut would rest on the table
+    jnp.concatenate([over_peg_xy, z(eef_pos_3[2] + sq.TABLE_TOP + sq.NUT_HALF_THICK - 0.01 - nut_3[2])]),
+  ]
+  target_3 = jnp.select([phase == i for i in range(5)], targets[:5], targets[5])
+  yaw = jnp.where(phase <= S_DESCEND, grasp_yaw, jnp.where(phase >= S_CARRY, es["carry_yaw"], es["grasp_yaw"]))
+  action_6, rot_err = pose_action(eef_pos_3, eef_quat, target_3, rz(yaw) @ DOWN_3x3, es["gain"], es["gain"])
+  ring_err = jnp.linalg.norm(nut_3[:2] - jnp.array(sq.PEG_POS_3[:2]))
+  precise = ((phase == S_DESCEND) | (phase == S_GRASP) | (phase == S_LOWER)
+             | ((phase == S_CARRY) & (ring_err < 0.03)))
+  noise = es["noise"] * jnp.where(precise, NOISE_AT_GRASP, 1.0)
+  action_6 = jnp.clip(action_6 + noise * jax.random.normal(key, (6,)), -1.0, 1.0)
+  grip = jnp.where(phase >= S_GRASP, 1.0, -1.0)
+  err_3 = target_3 - eef_pos_3
+  dist, xy_dist = jnp.linalg.norm(err_3), jnp.linalg.norm(err_3[:2])
+  yaw_err = jnp.abs(wrap(nut_yaw - es["final_yaw"], jnp.pi / 2))
+  advance = jnp.select(
+    [phase == S_APPROACH, phase == S_DESCEND, phase == S_GRASP, phase == S_LIFT, phase == S_CARRY],
+    [(dist < 0.02) & (rot_err < 0.1), (xy_dist < GRASP_XY_TOL) & (dist < 0.008), timer >= es["squeeze"],
+     eef_pos_3[2] > es["carry_z"] - 0.02, (ring_err < 0.004) & (yaw_err < 0.08)], False)
+  at_grasp = (phase == S_DESCEND) & advance
+  es = dict(es, phase=jnp.minimum(phase + advance.astype(jnp.int32), S_LOWER),
+            timer=jnp.where(advance, 0, timer + 1),
+            grasp_pos=jnp.where(at_grasp, eef_pos_3, es["grasp_pos"]),
+            grasp_yaw=jnp.where(at_grasp, grasp_yaw, es["grasp_yaw"]),
+            carry_yaw=jnp.where(at_grasp, carry_yaw, es["carry_yaw"]),
+            final_yaw=jnp.where(at_grasp, final_yaw, es["final_yaw"]))
+  return jnp.concatenate([action_6, grip[None]]), es
+
+
+EXPERTS = {"lift": (lift_init, lift_act), "can": (can_init, can_act), "square": (square_init, square_act)}
 
 
 def make(task: str):

@@ -147,6 +147,26 @@ class ArmTask:
     data = mjx.implicit(m, data)
     return data, (goal_pos_3, goal_mat_3x3)
 
+  def cpu_step(self, m: mujoco.MjModel, d: mujoco.MjData, action_7, null_qpos_7) -> None:
+    """The same control step on CPU MuJoCo (the parity tests' reference; mutates `d`): per substep
+    mj_forward, the same OSC (Jacobian from mj_jacSite, mass matrix from mj_fullM), then mj_step."""
+    sid = self.eef_site
+    action_7 = np.asarray(action_7)
+    for i in range(self.n_substeps):
+      mujoco.mj_forward(m, d)
+      pos_3, mat_3x3 = d.site_xpos[sid].copy(), d.site_xmat[sid].reshape(3, 3).copy()
+      if i == 0:
+        goal = osc.set_goal(pos_3, mat_3x3, action_7[:6])
+      jacp, jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+      mujoco.mj_jacSite(m, d, jacp, jacr, sid)
+      mass = np.zeros((m.nv, m.nv))
+      mujoco.mj_fullM(m, d, mass)
+      tau_7 = osc.torques(*goal, pos_3, mat_3x3, np.vstack([jacp[:, :7], jacr[:, :7]]), d.qpos[:7],
+                          d.qvel[:7], mass[:7, :7], d.qfrc_bias[:7], null_qpos_7)
+      d.ctrl[:7] = np.clip(tau_7, -panda.TORQUE_LIMIT_7, panda.TORQUE_LIMIT_7)
+      d.ctrl[panda.FINGERS] = self.gripper_ctrl(d.ctrl[panda.FINGERS], action_7[6])
+      mujoco.mj_step(m, d)
+
   def physics_step(self, data: mjx.Data, action_7, null_qpos_7) -> mjx.Data:
     goal = (jnp.zeros(3), jnp.eye(3))
 

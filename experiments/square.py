@@ -1,0 +1,23 @@
+"""robomimic Square (NutAssemblySquare, MJX port in envs/robomimic/square.py) from low-dim observations,
+Energy Policy.
+
+    python -m ejax.data.generate --task square --num 200 --out ~/.cache/ejax/data/square_mjx_200.hdf5
+    python -m ejax.train --exp square
+    python -m ejax.train --exp square:smoke
+
+Same settings as experiments/lift.py (robomimic low-dim keys; `object` is the nut's 14-D pose and its pose
+in the eef frame), evaluated on the MJX Square for 400 steps. Result: recorded in benchmarks/RESULTS.md
+once measured on the GPU.
+"""
+
+from __future__ import annotations
+
+import ml_collections
+
+from experiments import lift
+
+VARIANTS = ("default", "smoke")
+
+
+def get_config(variant: str = "default") -> ml_collections.ConfigDict:
+  return lift.robomimic_config("square", variant)

@@ -3,7 +3,10 @@
     python benchmarks/train_throughput.py --exp pusht --set ... [--dtypes float32 bfloat16] [--calls 20]
 
 Times ``calls`` calls of ``steps_per_call`` fused steps after one warm-up call, device-synchronised;
-writes JSON (figures, card, batch, commit, command) to --out.
+writes JSON (figures, card, batch, commit, command) to --out. Each row also carries XLA's FLOP count of
+one optimizer step (``flops_per_step``, from the lowered step's cost analysis: matmuls and elementwise,
+forward and backward) and the rate it implies (``achieved_tflops``): set against the card's peak, it says
+whether the step is compute-bound or waits on something else (launches, memory, the data gather).
 """
 
 from __future__ import annotations
@@ -15,12 +18,24 @@ import time
 import jax
 
 from ejax import config, report, train
+from ejax.model import policy_net
+
+
+def step_flops(tr, state, k) -> float | None:
+  """XLA's FLOP estimate of one train step (None where the backend gives none)."""
+  batch = train.batch_for_step(tr, tr.train_data, k["data"], state.step)
+  cost = jax.jit(train.make_train_step(tr)).lower(state, batch, k["train"]).cost_analysis()
+  if isinstance(cost, (list, tuple)):
+    cost = cost[0] if cost else {}
+  flops = float((cost or {}).get("flops", 0.0))
+  return flops if flops > 0 else None
 
 
 def measure(cfg, calls: int) -> dict:
   tr = train.make_trainer(cfg)
   k = train.keys(cfg)
   state = train.init_state(tr, k["init"])
+  flops = step_flops(tr, state, k)
   run = train.make_run_steps(tr)
   t0 = time.perf_counter()
   state, m = jax.block_until_ready(run(state, tr.train_data, k["data"], k["train"]))
@@ -34,7 +49,8 @@ def measure(cfg, calls: int) -> dict:
   return {"compute_dtype": cfg.model.compute_dtype, "batch_size": cfg.train.batch_size,
           "steps_per_call": cfg.train.steps_per_call, "steps_per_s": steps / seconds,
           "samples_per_s": steps * cfg.train.batch_size / seconds, "first_call_s": compile_s,
-          "loss": float(m["loss"])}
+          "loss": float(m["loss"]), "params": policy_net.count_params(state.params), "flops_per_step": flops,
+          "achieved_tflops": flops * steps / seconds / 1e12 if flops else None}
 
 
 def main(argv=None) -> int:

@@ -41,6 +41,10 @@ def test_train_throughput(tmp_path, pusht_zarr):
   (row,) = record(out)["rows"]
   assert row["batch_size"] == 32 and row["steps_per_s"] > 0 and row["samples_per_s"] == pytest.approx(
       row["steps_per_s"] * 32)
+  # forward + backward touch every dense weight at least 3 times per sample, 2 FLOPs each (multiply, add)
+  params = row["params"]
+  assert 6 * params * 32 < row["flops_per_step"] < 200 * 6 * params * 32
+  assert row["achieved_tflops"] == pytest.approx(row["flops_per_step"] * row["steps_per_s"] / 1e12)
 
 
 def test_peer_and_ejax_on_the_same_episodes(tmp_path):

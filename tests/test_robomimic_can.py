@@ -1,5 +1,5 @@
 """Can (PickPlaceCan) on MJX: robosuite's success region, the can standing in its bin, robomimic's 14-D
-object observation (pose in the eef frame). Cheap checks only (no compiled rollout)."""
+object observation (pose in the eef frame), MJX-vs-CPU parity through a grasp (one compiled scan)."""
 
 import jax
 import jax.numpy as jnp
@@ -14,7 +14,7 @@ from envs.robomimic import can, osc
 
 @pytest.fixture(scope="module")
 def env():
-  return registry.make("can", max_steps=10)
+  return registry.make("can", max_steps=60)
 
 
 def _settled(env, init):
@@ -86,3 +86,27 @@ def test_can_smoke_config_trains_on_robomimic_keys(tmp_path):
   _, state = train.train(cfg, tmp_path / "run", progress=False)
   assert int(state.step) == 10
   assert json.loads((tmp_path / "run" / "report.json").read_text())["train_steps"] == 10
+
+
+@pytest.fixture(scope="module")
+def grasp_trace(env):
+  """The Can expert (no noise, fixed pace) on a can placed under the start pose: down, pinch, lift."""
+  from envs.robomimic import experts
+  init = np.zeros(10)
+  init[7:] = [-0.142, 0.15, 0.3]  # the can at (-0.042, -0.1), under the start eef
+  return experts.trace(env, "can", init, 40, hover=0.04, gain=1.3, depth=0.014, squeeze=6, yaw=0.2, noise=0.0)
+
+
+def test_mjx_matches_cpu_mujoco_through_a_can_grasp(env, grasp_trace):
+  """The MJX run's actions replayed on CPU MuJoCo with the same controller: the gripper comes down,
+  pinches the can and lifts it, and arm, fingers and can agree."""
+  from envs.robomimic import experts
+  start, act_Tx7, qpos_TxQ, phase_T = grasp_trace
+  can_z = qpos_TxQ[:, can.CAN_QPOS][:, 2]
+  assert phase_T[-1] >= experts.C_LIFT and can_z[-1] > can_z[0] + 0.05  # lifted in MJX
+  cpu_TxQ = env.cpu_replay(start, act_Tx7)
+  assert cpu_TxQ[-1, can.CAN_QPOS][2] > can_z[0] + 0.05  # lifted on CPU too
+  err = np.abs(cpu_TxQ - qpos_TxQ)
+  assert err[:, :7].max() < 5e-3, err[:, :7].max()                          # arm joints, rad
+  assert err[:, 7:9].max() < 2e-3, err[:, 7:9].max()                        # fingers, m
+  assert err[:, can.CAN_QPOS][:, :3].max() < 5e-3, err[:, can.CAN_QPOS][:, :3].max()  # can position, m

@@ -63,7 +63,8 @@ def test_nut_rests_where_robosuite_places_it_and_drops_down_the_peg(env):
   mujoco.mj_forward(m, d)
   assert bool(env.success(mjx.put_data(m, d))), d.qpos[square.NUT_QPOS]
   # ... and one let go 3 cm off the peg's axis catches on the peg's top and does not go around it
-  d.qpos[square.NUT_QPOS] = [square.PEG_POS_3[0] + 0.03, square.PEG_POS_3[1], square.PEG_TOP + 0.02, 1, 0, 0, 0]
+  px, py, _ = square.PEG_POS_3
+  d.qpos[square.NUT_QPOS] = [px + 0.03, py, square.PEG_TOP + 0.02, 1, 0, 0, 0]
   d.qvel[:] = 0
   for _ in range(200):
     mujoco.mj_step(m, d)
@@ -96,52 +97,13 @@ def test_expert_yaws_grasp_across_the_handle_and_turn_at_most_a_quarter(nut_yaw)
   assert abs(carry - grasp) <= np.pi / 2 + 1e-5 and abs(carry) <= np.pi / 2 + 1e-5
 
 
-def expert_scan(env, task, init, num_steps, **expert_params):
-  """The task's expert with fixed parameters run for num_steps, reset and steps in one compiled call, on a
-  batch of one (vmapped: on CPU XLA compiles the batched step ~3x faster than the unbatched one; an
-  un-jitted reset costs more than the compile). -> (start state, actions (T, 7), qpos (T, nq), phases (T,))."""
-  init_fn, act_fn = experts.make(task)
-
-  def body(carry, key):
-    state, es = carry
-    a_1x7, es = jax.vmap(act_fn)(state.obs, es, key[None])
-    state = jax.vmap(env.step)(state, a_1x7)
-    return (state, es), (a_1x7[0], state.data.qpos[0], es["phase"][0])
-
-  def run(init_1xI):
-    start_1 = jax.vmap(env.reset_to)(init_1xI)
-    es_1 = jax.vmap(init_fn)(jax.random.split(jax.random.key(0), 1))
-    es_1 = dict(es_1, **{k: jnp.full((1,), v, es_1[k].dtype) for k, v in expert_params.items()})
-    _, trace = jax.lax.scan(body, (start_1, es_1), jax.random.split(jax.random.key(1), num_steps))
-    return jax.tree.map(lambda x: x[0], start_1), trace
-
-  start, (act_Tx7, qpos_TxQ, phase_T) = jax.device_get(
-    jax.jit(run, compiler_options=env.compiler_options)(jnp.asarray(init, jnp.float32)[None]))
-  return start, act_Tx7, qpos_TxQ, phase_T
-
-
-def cpu_replay(env, start, act_Tx7):
-  """The actions replayed on CPU MuJoCo (float64, C collision and solver) with the same controller.
-  -> qpos (T, nq)."""
-  m = env.mj_model
-  d = mujoco.MjData(m)
-  d.qpos[:] = np.asarray(start.data.qpos)
-  d.ctrl[:] = np.asarray(start.data.ctrl)
-  null_qpos_7 = np.asarray(start.info["null_qpos"])
-  qpos = []
-  for a_7 in act_Tx7:
-    env.cpu_step(m, d, a_7, null_qpos_7)
-    qpos.append(d.qpos.copy())
-  return np.stack(qpos)
-
-
 @pytest.fixture(scope="module")
 def grasp_trace(env):
   """The Square expert (no noise, fixed pace) on a nut whose handle points at the arm: down, pinch the
   handle, lift, 36 steps."""
   init = np.zeros(10)
   init[7:] = [0.06, 0.0, np.pi]  # the handle (pointing -x) at (0, 0)
-  return expert_scan(env, "square", init, 36, hover=0.04, gain=1.3, depth=0.003, squeeze=6, noise=0.0,
+  return experts.trace(env, "square", init, 36, hover=0.04, gain=1.3, depth=0.003, squeeze=6, noise=0.0,
                      grasp_x=0.06, carry_z=1.0)
 
 
@@ -150,7 +112,7 @@ def test_mjx_matches_cpu_mujoco_through_a_handle_grasp(env, grasp_trace):
   start, act_Tx7, qpos_TxQ, phase_T = grasp_trace
   nut_z = qpos_TxQ[:, square.NUT_QPOS][:, 2]
   assert phase_T[-1] >= experts.S_LIFT and nut_z[-1] > nut_z[0] + 0.05  # lifted by the handle in MJX
-  cpu_TxQ = cpu_replay(env, start, act_Tx7)
+  cpu_TxQ = env.cpu_replay(start, act_Tx7)
   assert cpu_TxQ[-1, square.NUT_QPOS][2] > nut_z[0] + 0.05  # lifted on CPU too
   err = np.abs(cpu_TxQ - qpos_TxQ)
   assert err[:, :7].max() < 5e-3, err[:, :7].max()                                # arm joints, rad

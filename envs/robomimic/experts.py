@@ -204,7 +204,8 @@ def square_act(obs, es, key):
     jnp.concatenate([over_peg_xy, z(eef_pos_3[2] + sq.TABLE_TOP + sq.NUT_HALF_THICK - 0.01 - nut_3[2])]),
   ]
   target_3 = jnp.select([phase == i for i in range(5)], targets[:5], targets[5])
-  yaw = jnp.where(phase <= S_DESCEND, grasp_yaw, jnp.where(phase >= S_CARRY, es["carry_yaw"], es["grasp_yaw"]))
+  yaw = jnp.where(phase <= S_DESCEND, grasp_yaw,
+                  jnp.where(phase >= S_CARRY, es["carry_yaw"], es["grasp_yaw"]))
   action_6, rot_err = pose_action(eef_pos_3, eef_quat, target_3, rz(yaw) @ DOWN_3x3, es["gain"], es["gain"])
   ring_err = jnp.linalg.norm(nut_3[:2] - jnp.array(sq.PEG_POS_3[:2]))
   precise = ((phase == S_DESCEND) | (phase == S_GRASP) | (phase == S_LOWER)
@@ -237,3 +238,28 @@ def make(task: str):
   if task not in EXPERTS:
     raise KeyError(f"no scripted expert for task {task!r}; known: {sorted(EXPERTS)}")
   return EXPERTS[task]
+
+
+def trace(env, task: str, init, num_steps: int, **expert_params):
+  """The task's expert with fixed parameters (e.g. noise=0.0) from one initial state, reset and steps in one
+  compiled call on a batch of one (on CPU, XLA compiles the vmapped step ~3x faster than the unbatched one,
+  and an un-jitted reset costs more than the compile). -> (start state, actions (T, 7), qpos (T, nq),
+  expert phases (T,)), as numpy."""
+  init_fn, act_fn = make(task)
+
+  def body(carry, key):
+    state, es = carry
+    a_1x7, es = jax.vmap(act_fn)(state.obs, es, key[None])
+    state = jax.vmap(env.step)(state, a_1x7)
+    return (state, es), (a_1x7[0], state.data.qpos[0], es["phase"][0])
+
+  def run(init_1xI):
+    start_1 = jax.vmap(env.reset_to)(init_1xI)
+    es_1 = jax.vmap(init_fn)(jax.random.split(jax.random.key(0), 1))
+    es_1 = dict(es_1, **{k: jnp.full((1,), v, es_1[k].dtype) for k, v in expert_params.items()})
+    _, out = jax.lax.scan(body, (start_1, es_1), jax.random.split(jax.random.key(1), num_steps))
+    return jax.tree.map(lambda x: x[0], start_1), out
+
+  start, (act_Tx7, qpos_TxQ, phase_T) = jax.device_get(
+    jax.jit(run, compiler_options=env.compiler_options)(jnp.asarray(init, jnp.float32)[None]))
+  return start, act_Tx7, qpos_TxQ, phase_T

@@ -41,9 +41,9 @@ RANGE_X_2 = (-0.115, -0.11)
 RANGE_Y_2 = (0.11, 0.225)
 Z_OFFSET = 0.005
 ON_PEG_XY, ON_PEG_Z = 0.03, 0.05
-# pads on the handle: robosuite's nut geom friction (0.95, torsional 0.3; MuJoCo takes the larger of two geoms'
-# values, so robosuite's pads grip the nut with these). With MuJoCo's default torsional 0.005 the nut, held
-# 5 cm from its centre of mass, slowly pivoted down about the pinch axis while carried.
+# pads on the handle: robosuite's nut geom friction (0.95, torsional 0.3; MuJoCo takes the larger of two
+# geoms' values, so robosuite's pads grip the nut with these). With MuJoCo's default torsional 0.005 the
+# nut, held 5 cm from its centre of mass, slowly pivoted down about the pinch axis while carried.
 PAD_FRICTION = "0.95 0.95 0.3 0.1 0.1"
 NUT_QPOS = slice(panda.NQ_ROBOT, panda.NQ_ROBOT + 7)
 
@@ -100,5 +100,5 @@ class Square(task.ArmTask):
 
 def on_peg(nut_pos_3) -> jax.Array:
   """robosuite's NutAssembly.on_peg for the square peg."""
-  return ((jnp.abs(nut_pos_3[0] - PEG_POS_3[0]) < ON_PEG_XY) & (jnp.abs(nut_pos_3[1] - PEG_POS_3[1]) < ON_PEG_XY)
-          & (nut_pos_3[2] < TABLE_TOP + ON_PEG_Z))
+  off_2 = jnp.abs(nut_pos_3[:2] - jnp.array(PEG_POS_3[:2]))
+  return jnp.all(off_2 < ON_PEG_XY) & (nut_pos_3[2] < TABLE_TOP + ON_PEG_Z)

@@ -167,6 +167,20 @@ class ArmTask:
       d.ctrl[panda.FINGERS] = self.gripper_ctrl(d.ctrl[panda.FINGERS], action_7[6])
       mujoco.mj_step(m, d)
 
+  def cpu_replay(self, start: base.State, act_Tx7) -> np.ndarray:
+    """Actions replayed on CPU MuJoCo (float64, its C collision and solver) from an MJX state with the
+    same controller (cpu_step). -> qpos after each action, (T, nq)."""
+    m = self.mj_model
+    d = mujoco.MjData(m)
+    d.qpos[:] = np.asarray(start.data.qpos)
+    d.ctrl[:] = np.asarray(start.data.ctrl)
+    null_qpos_7 = np.asarray(start.info["null_qpos"])
+    qpos_TxQ = []
+    for a_7 in np.asarray(act_Tx7):
+      self.cpu_step(m, d, a_7, null_qpos_7)
+      qpos_TxQ.append(d.qpos.copy())
+    return np.stack(qpos_TxQ)
+
   def physics_step(self, data: mjx.Data, action_7, null_qpos_7) -> mjx.Data:
     goal = (jnp.zeros(3), jnp.eye(3))
 

@@ -5,14 +5,13 @@ import json
 
 import jax
 import jax.numpy as jnp
-import mujoco
 import numpy as np
 import pytest
 
 from ejax import config, train
 from ejax.data import generate, robomimic_hdf5
 from envs import registry
-from envs.robomimic import lift, osc, panda
+from envs.robomimic import lift, osc
 
 
 @pytest.fixture(scope="module")
@@ -40,58 +39,36 @@ def test_axis_angle_round_trip_and_goal_scaling():
 @pytest.fixture(scope="module")
 def tracked(env):
   """From the initial pose, steer toward a target pose offset by (3, -2, -4) cm and 0.3 rad about z with
-  robomimic delta actions (a = error / output_max each step) for 30 steps (1.5 s)."""
-  state = env.reset_to(jnp.zeros(7 + lift.Lift.INIT_DIM))
-  pos0_3, mat0_3x3 = env.eef_pose(state.data)
-  target_3 = pos0_3 + jnp.array([0.03, -0.02, -0.04])
-  target_mat = osc.axisangle_to_mat(jnp.array([0.0, 0.0, 0.3])) @ mat0_3x3
+  robomimic delta actions (a = error / output_max each step) for 30 steps (1.5 s). Reset and steps run in
+  one compiled call on a batch of one (as experts.trace: on CPU the vmapped step compiles ~3x faster than
+  the unbatched one, and an un-jitted reset costs more than the compile)."""
 
-  def body(state, _):
-    pos_3, mat_3x3 = env.eef_pose(state.data)
-    rot_3 = osc.mat_to_axisangle(target_mat @ mat_3x3.T)
-    a_7 = jnp.concatenate([(target_3 - pos_3) / osc.POS_SCALE, rot_3 / osc.ROT_SCALE, jnp.ones(1)])
-    state = env.step(state, a_7)
-    return state, (env.eef_pose(state.data)[0], state.obs, a_7, state.data.qpos)
+  def run(init):
+    state = env.reset_to(init)
+    pos0_3, mat0_3x3 = env.eef_pose(state.data)
+    target_3 = pos0_3 + jnp.array([0.03, -0.02, -0.04])
+    target_mat = osc.axisangle_to_mat(jnp.array([0.0, 0.0, 0.3])) @ mat0_3x3
 
-  final, (pos_Tx3, obs, act_Tx7, qpos_TxQ) = jax.jit(lambda s: jax.lax.scan(body, s, None, length=30),
-                                                     compiler_options=env.compiler_options)(state)
+    def body(state, _):
+      pos_3, mat_3x3 = env.eef_pose(state.data)
+      rot_3 = osc.mat_to_axisangle(target_mat @ mat_3x3.T)
+      a_7 = jnp.concatenate([(target_3 - pos_3) / osc.POS_SCALE, rot_3 / osc.ROT_SCALE, jnp.ones(1)])
+      state = env.step(state, a_7)
+      return state, (env.eef_pose(state.data)[0], state.obs, a_7, state.data.qpos)
+
+    final, trace = jax.lax.scan(body, state, None, length=30)
+    return state, final, target_3, target_mat, trace
+
+  out = jax.jit(jax.vmap(run), compiler_options=env.compiler_options)(jnp.zeros((1, 7 + lift.Lift.INIT_DIM)))
+  state, final, target_3, target_mat, (pos_Tx3, obs, act_Tx7, qpos_TxQ) = jax.tree.map(lambda x: x[0], out)
   return state, final, target_3, target_mat, pos_Tx3, obs, act_Tx7, qpos_TxQ
-
-
-def _cpu_step(env, m, d, action_7, null_qpos_7):
-  """One control step on CPU MuJoCo: per substep mj_forward, the same OSC (Jacobian from mj_jacSite,
-  mass matrix from mj_fullM) evaluated eagerly, then mj_step."""
-  sid = env.eef_site
-  for i in range(env.n_substeps):
-    mujoco.mj_forward(m, d)
-    pos_3, mat_3x3 = d.site_xpos[sid].copy(), d.site_xmat[sid].reshape(3, 3).copy()
-    if i == 0:
-      goal = osc.set_goal(pos_3, mat_3x3, action_7[:6])
-    jacp, jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
-    mujoco.mj_jacSite(m, d, jacp, jacr, sid)
-    mass = np.zeros((m.nv, m.nv))
-    mujoco.mj_fullM(m, d, mass)
-    tau_7 = osc.torques(*goal, pos_3, mat_3x3, np.vstack([jacp[:, :7], jacr[:, :7]]), d.qpos[:7], d.qvel[:7],
-                        mass[:7, :7], d.qfrc_bias[:7], null_qpos_7)
-    d.ctrl[:7] = np.clip(tau_7, -panda.TORQUE_LIMIT_7, panda.TORQUE_LIMIT_7)
-    d.ctrl[panda.FINGERS] = env.gripper_ctrl(d.ctrl[panda.FINGERS], action_7[6])
-    mujoco.mj_step(m, d)
 
 
 def test_mjx_matches_cpu_mujoco_under_the_controller(env, tracked):
   """The MJX run's 30 actions replayed on CPU MuJoCo (float64, C collision and solver) with the same
   controller: arm, fingers and the cube resting on the table stay within a millimetre / milliradian."""
   start, _, _, _, _, _, act_Tx7, qpos_TxQ = tracked
-  m = env.mj_model
-  d = mujoco.MjData(m)
-  d.qpos[:] = np.asarray(start.data.qpos)
-  d.ctrl[:] = np.asarray(start.data.ctrl)
-  null_qpos_7 = np.asarray(start.info["null_qpos"])
-  err = []
-  for t in range(len(act_Tx7)):
-    _cpu_step(env, m, d, np.asarray(act_Tx7[t]), null_qpos_7)
-    err.append(np.abs(d.qpos - np.asarray(qpos_TxQ[t])))
-  err = np.stack(err)
+  err = np.abs(env.cpu_replay(start, act_Tx7) - np.asarray(qpos_TxQ))
   assert np.abs(np.asarray(qpos_TxQ[-1] - start.data.qpos))[:7].max() > 0.05  # the arm really moved
   assert err[:, :7].max() < 2e-3, err[:, :7].max()         # arm joints, rad
   assert err[:, 7:9].max() < 5e-4, err[:, 7:9].max()       # fingers, m

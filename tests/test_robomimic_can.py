@@ -1,5 +1,6 @@
 """Can (PickPlaceCan) on MJX: robosuite's success region, the can standing in its bin, robomimic's 14-D
-object observation (pose in the eef frame), MJX-vs-CPU parity through a grasp (one compiled scan)."""
+object observation (pose in the eef frame), MJX-vs-CPU parity through a grasp (one compiled scan), and
+can:smoke training and evaluating in the MJX env."""
 
 import jax
 import jax.numpy as jnp
@@ -67,9 +68,9 @@ def test_object_obs_is_the_can_pose_in_the_eef_frame(env):
                              eef_mat.T @ can_mat, atol=1e-5)
 
 
-def test_can_smoke_config_trains_on_robomimic_keys(tmp_path):
-  """can:smoke reads the same robomimic keys (object 14-D) and trains; its closed-loop evaluation is
-  left to lift:smoke's test, which runs the same evaluator code (the arm env's compile is the cost)."""
+def test_can_smoke_config_trains_and_evaluates_in_the_mjx_env(tmp_path):
+  """can:smoke reads the same robomimic keys (object 14-D), trains, and evaluates closed-loop in the MJX
+  Can."""
   import json
 
   from ejax import config, train
@@ -81,11 +82,15 @@ def test_can_smoke_config_trains_on_robomimic_keys(tmp_path):
          for _ in range(3)]
   path = robomimic_hdf5.write(tmp_path / "can.hdf5", episodes.from_episodes(eps, "test"),
                               masks={"train": ["demo_0", "demo_1", "demo_2"]})
-  cfg = config.apply_overrides(config.load("can:smoke"), [f"data.path={path}", "eval.enabled=False"])
+  cfg = config.apply_overrides(config.load("can:smoke"), [f"data.path={path}"])
   assert cfg.eval.env == "can" and cfg.eval.max_steps == 8 and tuple(cfg.data.obs_keys)[0] == "object"
   _, state = train.train(cfg, tmp_path / "run", progress=False)
   assert int(state.step) == 10
-  assert json.loads((tmp_path / "run" / "report.json").read_text())["train_steps"] == 10
+  report = json.loads((tmp_path / "run" / "report.json").read_text())
+  assert report["train_steps"] == 10
+  final = report["final_eval"]
+  assert final["episodes"] == 2 and final["nonfinite"] == 0
+  assert final["mean_length"] == 8  # no can in bin2 after 8 random steps: ran to the limit
 
 
 @pytest.fixture(scope="module")

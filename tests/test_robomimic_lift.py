@@ -39,9 +39,8 @@ def test_axis_angle_round_trip_and_goal_scaling():
 @pytest.fixture(scope="module")
 def tracked(env):
   """From the initial pose, steer toward a target pose offset by (3, -2, -4) cm and 0.3 rad about z with
-  robomimic delta actions (a = error / output_max each step) for 30 steps (1.5 s). Reset and steps run in
-  one compiled call on a batch of one (as experts.trace: on CPU the vmapped step compiles ~3x faster than
-  the unbatched one, and an un-jitted reset costs more than the compile)."""
+  robomimic delta actions (a = error / output_max each step) for 30 steps (1.5 s). The reset runs inside
+  the compiled call (as experts.trace): un-jitted, op by op, it cost more than the compile."""
 
   def run(init):
     state = env.reset_to(init)
@@ -59,8 +58,8 @@ def tracked(env):
     final, trace = jax.lax.scan(body, state, None, length=30)
     return state, final, target_3, target_mat, trace
 
-  out = jax.jit(jax.vmap(run), compiler_options=env.compiler_options)(jnp.zeros((1, 7 + lift.Lift.INIT_DIM)))
-  state, final, target_3, target_mat, (pos_Tx3, obs, act_Tx7, qpos_TxQ) = jax.tree.map(lambda x: x[0], out)
+  out = jax.jit(run, compiler_options=env.compiler_options)(jnp.zeros(7 + lift.Lift.INIT_DIM))
+  state, final, target_3, target_mat, (pos_Tx3, obs, act_Tx7, qpos_TxQ) = out
   return state, final, target_3, target_mat, pos_Tx3, obs, act_Tx7, qpos_TxQ
 
 

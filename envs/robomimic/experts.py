@@ -241,25 +241,25 @@ def make(task: str):
 
 
 def trace(env, task: str, init, num_steps: int, **expert_params):
-  """The task's expert with fixed parameters (e.g. noise=0.0) from one initial state, reset and steps in one
-  compiled call on a batch of one (on CPU, XLA compiles the vmapped step ~3x faster than the unbatched one,
-  and an un-jitted reset costs more than the compile). -> (start state, actions (T, 7), qpos (T, nq),
-  expert phases (T,)), as numpy."""
+  """The task's expert with fixed parameters (e.g. noise=0.0) from one initial state, the reset and the
+  steps in one compiled call (on this repo's CPU: ~23 s to compile for Square; an un-jitted reset_to,
+  op by op, costs more than that). -> (start state, actions (T, 7), qpos (T, nq), expert phases (T,)),
+  as numpy."""
   init_fn, act_fn = make(task)
 
   def body(carry, key):
     state, es = carry
-    a_1x7, es = jax.vmap(act_fn)(state.obs, es, key[None])
-    state = jax.vmap(env.step)(state, a_1x7)
-    return (state, es), (a_1x7[0], state.data.qpos[0], es["phase"][0])
+    a_7, es = act_fn(state.obs, es, key)
+    state = env.step(state, a_7)
+    return (state, es), (a_7, state.data.qpos, es["phase"])
 
-  def run(init_1xI):
-    start_1 = jax.vmap(env.reset_to)(init_1xI)
-    es_1 = jax.vmap(init_fn)(jax.random.split(jax.random.key(0), 1))
-    es_1 = dict(es_1, **{k: jnp.full((1,), v, es_1[k].dtype) for k, v in expert_params.items()})
-    _, out = jax.lax.scan(body, (start_1, es_1), jax.random.split(jax.random.key(1), num_steps))
-    return jax.tree.map(lambda x: x[0], start_1), out
+  def run(init_I):
+    start = env.reset_to(init_I)
+    es = init_fn(jax.random.key(0))
+    es = dict(es, **{k: jnp.asarray(v, es[k].dtype) for k, v in expert_params.items()})
+    _, out = jax.lax.scan(body, (start, es), jax.random.split(jax.random.key(1), num_steps))
+    return start, out
 
   start, (act_Tx7, qpos_TxQ, phase_T) = jax.device_get(
-    jax.jit(run, compiler_options=env.compiler_options)(jnp.asarray(init, jnp.float32)[None]))
+    jax.jit(run, compiler_options=env.compiler_options)(jnp.asarray(init, jnp.float32)))
   return start, act_Tx7, qpos_TxQ, phase_T

@@ -111,7 +111,7 @@ def test_mjx_matches_cpu_mujoco_through_a_can_grasp(env, grasp_trace):
   assert phase_T[-1] >= experts.C_LIFT and can_z[-1] > can_z[0] + 0.05  # lifted in MJX
   cpu_TxQ = env.cpu_replay(start, act_Tx7)
   assert cpu_TxQ[-1, can.CAN_QPOS][2] > can_z[0] + 0.05  # lifted on CPU too
-  err = np.abs(cpu_TxQ - qpos_TxQ)  # measured: <= 2e-6 rad / 3e-8 m / 3e-6 m (CPU, mujoco 3.17)
+  err = np.abs(cpu_TxQ - qpos_TxQ)  # measured: <= 2.3e-6 rad / 3.3e-8 m / 3.0e-6 m (CPU)
   assert err[:, :7].max() < 2e-4, err[:, :7].max()                          # arm joints, rad
   assert err[:, 7:9].max() < 2e-5, err[:, 7:9].max()                        # fingers, m
   assert err[:, can.CAN_QPOS][:, :3].max() < 2e-4, err[:, can.CAN_QPOS][:, :3].max()  # can position, m

@@ -114,7 +114,7 @@ def test_mjx_matches_cpu_mujoco_through_a_handle_grasp(env, grasp_trace):
   assert phase_T[-1] >= experts.S_LIFT and nut_z[-1] > nut_z[0] + 0.05  # lifted by the handle in MJX
   cpu_TxQ = env.cpu_replay(start, act_Tx7)
   assert cpu_TxQ[-1, square.NUT_QPOS][2] > nut_z[0] + 0.05  # lifted on CPU too
-  err = np.abs(cpu_TxQ - qpos_TxQ)  # measured: <= 2e-6 rad / 3e-8 m / 3e-6 m (CPU, mujoco 3.17)
+  err = np.abs(cpu_TxQ - qpos_TxQ)  # measured: <= 2.3e-6 rad / 3.3e-8 m / 3.0e-6 m (CPU)
   assert err[:, :7].max() < 2e-4, err[:, :7].max()                                # arm joints, rad
   assert err[:, 7:9].max() < 2e-5, err[:, 7:9].max()                              # fingers, m
   assert err[:, square.NUT_QPOS][:, :3].max() < 2e-4, err[:, square.NUT_QPOS][:, :3].max()  # nut, m

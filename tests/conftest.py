@@ -64,6 +64,29 @@ def write_replay_zarr(tmp_path):
   return write
 
 
+@pytest.fixture
+def write_robomimic_demos():
+  """Factory: a small Robomimic HDF5 with an arm task's low-dim keys and random values, every demo under
+  ``mask/train`` (the arm tasks' smoke tests check plumbing, not learning).
+
+  write(path, object_dim, seed, num=3, steps=12) -> path
+  """
+  import numpy as np
+
+  from ejax.data import episodes, robomimic_hdf5
+
+  def write(path, object_dim: int, seed: int, num: int = 3, steps: int = 12) -> pathlib.Path:
+    rng = np.random.default_rng(seed)
+    dims = {"object": object_dim, "robot0_eef_pos": 3, "robot0_eef_quat": 4, "robot0_gripper_qpos": 2}
+    eps = [{"actions": rng.uniform(-1, 1, (steps, 7)),
+            **{f"obs/{k}": rng.normal(size=(steps, n)).astype(np.float32) for k, n in dims.items()}}
+           for _ in range(num)]
+    return robomimic_hdf5.write(path, episodes.from_episodes(eps, "test"),
+                                masks={"train": [f"demo_{i}" for i in range(num)]})
+
+  return write
+
+
 def _need_module(name: str):
   """Import a test-only dependency; skip without it, except under CI where it must be installed."""
   try:

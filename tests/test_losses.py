@@ -57,8 +57,9 @@ def test_energy_score_over_chunk_by_hand():
   np.testing.assert_allclose(loss, 3.0 + 32 ** 0.5 - 41 ** 0.5, rtol=1e-6)
   np.testing.assert_allclose(parts["repulse"], 41 ** 0.5, rtol=1e-6)
   # a chunk of one step is the per-step score
-  one = losses.energy_score(samples[:, :, :1], target[:, :1], alpha=1.0, over="chunk")[0]
-  np.testing.assert_allclose(one, losses.energy_score(samples[:, :, :1], target[:, :1], alpha=1.0)[0], rtol=1e-6)
+  first_s, first_t = samples[:, :, :1], target[:, :1]
+  one = losses.energy_score(first_s, first_t, alpha=1.0, over="chunk")[0]
+  np.testing.assert_allclose(one, losses.energy_score(first_s, first_t, alpha=1.0)[0], rtol=1e-6)
   with pytest.raises(ValueError, match="valid: \\('step', 'chunk'\\)"):
     losses.energy_score(samples, target, over="token")
 

@@ -68,20 +68,13 @@ def test_object_obs_is_the_can_pose_in_the_eef_frame(env):
                              eef_mat.T @ can_mat, atol=1e-5)
 
 
-def test_can_smoke_config_trains_and_evaluates_in_the_mjx_env(tmp_path):
+def test_can_smoke_config_trains_and_evaluates_in_the_mjx_env(tmp_path, write_robomimic_demos):
   """can:smoke reads the same robomimic keys (object 14-D), trains, and evaluates closed-loop in the MJX
   Can."""
   import json
 
   from ejax import config, train
-  from ejax.data import episodes, robomimic_hdf5
-  rng = np.random.default_rng(2)
-  dims = {"object": 14, "robot0_eef_pos": 3, "robot0_eef_quat": 4, "robot0_gripper_qpos": 2}
-  eps = [{"actions": rng.uniform(-1, 1, (12, 7)),
-          **{f"obs/{k}": rng.normal(size=(12, n)).astype(np.float32) for k, n in dims.items()}}
-         for _ in range(3)]
-  path = robomimic_hdf5.write(tmp_path / "can.hdf5", episodes.from_episodes(eps, "test"),
-                              masks={"train": ["demo_0", "demo_1", "demo_2"]})
+  path = write_robomimic_demos(tmp_path / "can.hdf5", object_dim=14, seed=2)
   cfg = config.apply_overrides(config.load("can:smoke"), [f"data.path={path}"])
   assert cfg.eval.env == "can" and cfg.eval.max_steps == 8 and tuple(cfg.data.obs_keys)[0] == "object"
   _, state = train.train(cfg, tmp_path / "run", progress=False)

@@ -125,20 +125,8 @@ def test_generate_cli_rejects_unknown_task(tmp_path, capsys):
   assert "known: [" in (err := capsys.readouterr().err) and "'lift'" in err
 
 
-def _write_demo_file(path, num=3, steps=12):
-  """A small file with the Lift keys (random values; the smoke test checks plumbing, not learning)."""
-  from ejax.data import episodes
-  rng = np.random.default_rng(1)
-  shapes = {"object": 10, "robot0_eef_pos": 3, "robot0_eef_quat": 4, "robot0_gripper_qpos": 2}
-  eps = [{"actions": rng.uniform(-1, 1, (steps, 7)),
-          **{f"obs/{k}": rng.normal(size=(steps, d)).astype(np.float32) for k, d in shapes.items()}}
-         for _ in range(num)]
-  ds = episodes.from_episodes(eps, "test")
-  return robomimic_hdf5.write(path, ds, masks={"train": [f"demo_{i}" for i in range(num)]})
-
-
-def test_lift_smoke_config_trains_and_evaluates_in_the_mjx_env(tmp_path):
-  data = _write_demo_file(tmp_path / "lift.hdf5")
+def test_lift_smoke_config_trains_and_evaluates_in_the_mjx_env(tmp_path, write_robomimic_demos):
+  data = write_robomimic_demos(tmp_path / "lift.hdf5", object_dim=10, seed=1)
   cfg = config.apply_overrides(config.load("lift:smoke"), [f"data.path={data}"])
   _, state = train.train(cfg, tmp_path / "run", progress=False)
   report = json.loads((tmp_path / "run" / "report.json").read_text())

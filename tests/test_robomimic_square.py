@@ -120,16 +120,9 @@ def test_mjx_matches_cpu_mujoco_through_a_handle_grasp(env, grasp_trace):
   assert err[:, square.NUT_QPOS][:, :3].max() < 2e-4, err[:, square.NUT_QPOS][:, :3].max()  # nut, m
 
 
-def test_square_smoke_config_trains_and_evaluates_in_the_mjx_env(tmp_path):
+def test_square_smoke_config_trains_and_evaluates_in_the_mjx_env(tmp_path, write_robomimic_demos):
   from ejax import config, train
-  from ejax.data import episodes, robomimic_hdf5
-  rng = np.random.default_rng(3)
-  dims = {"object": 14, "robot0_eef_pos": 3, "robot0_eef_quat": 4, "robot0_gripper_qpos": 2}
-  eps = [{"actions": rng.uniform(-1, 1, (12, 7)),
-          **{f"obs/{k}": rng.normal(size=(12, n)).astype(np.float32) for k, n in dims.items()}}
-         for _ in range(3)]
-  path = robomimic_hdf5.write(tmp_path / "square.hdf5", episodes.from_episodes(eps, "test"),
-                              masks={"train": ["demo_0", "demo_1", "demo_2"]})
+  path = write_robomimic_demos(tmp_path / "square.hdf5", object_dim=14, seed=3)
   cfg = config.apply_overrides(config.load("square:smoke"), [f"data.path={path}"])
   assert cfg.eval.env == "square" and cfg.eval.max_steps == 8 and tuple(cfg.data.obs_keys)[0] == "object"
   _, state = train.train(cfg, tmp_path / "run", progress=False)

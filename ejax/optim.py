@@ -9,13 +9,19 @@ import optax
 
 
 def schedule(optim_cfg: ml_collections.ConfigDict, total_steps: int) -> optax.Schedule:
+  """Linear warmup to ``optim_cfg.lr``, then cosine decay to 0 or constant: ``lr`` times a unit-peak shape,
+  so ``lr`` may be a traced array (``ejax.sweep`` varies it inside one graph; optax's own warmup-cosine
+  branches on its peak value in Python)."""
   warmup = min(optim_cfg.warmup_steps, max(total_steps - 1, 0))
   if optim_cfg.schedule == "cosine":
-    return optax.warmup_cosine_decay_schedule(0.0, optim_cfg.lr, warmup, max(total_steps, warmup + 1), 0.0)
-  if optim_cfg.schedule == "constant":
-    return optax.join_schedules([optax.linear_schedule(0.0, optim_cfg.lr, warmup),
-                                 optax.constant_schedule(optim_cfg.lr)], [warmup])
-  raise ValueError(f"unknown schedule {optim_cfg.schedule!r}; valid: cosine, constant")
+    shape = optax.warmup_cosine_decay_schedule(0.0, 1.0, warmup, max(total_steps, warmup + 1), 0.0)
+  elif optim_cfg.schedule == "constant":
+    shape = optax.join_schedules([optax.linear_schedule(0.0, 1.0, warmup), optax.constant_schedule(1.0)],
+                                 [warmup])
+  else:
+    raise ValueError(f"unknown schedule {optim_cfg.schedule!r}; valid: cosine, constant")
+  lr = optim_cfg.lr
+  return lambda count: lr * shape(count)
 
 
 def optimizer(optim_cfg: ml_collections.ConfigDict, lr: optax.Schedule) -> optax.GradientTransformation:

@@ -32,11 +32,12 @@ import jax.numpy as jnp
 import ml_collections
 import numpy as np
 
-from ejax import config, evaluate, policy, report, train
+from ejax import config, evaluate, optim, policy, report, train
 from ejax.model import policy_net
 
-# Config fields that may differ between the variants of one group (read by the train step as numbers).
-SCALARS = ("loss.alpha",)
+# Config fields that may differ between the variants of one group (read by the train step as numbers:
+# the loss, the optimiser's learning rate and weight decay, the EMA's schedule).
+SCALARS = ("loss.alpha", "optim.lr", "optim.weight_decay", "ema.max_decay", "ema.power")
 
 # Student-t 97.5% quantiles by degrees of freedom: the 95% interval of a mean over a few seeds.
 _T975 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262,
@@ -86,11 +87,13 @@ def make_group_train(tr: train.Trainer, scalar_paths: Sequence[str], max_traces:
   num_calls = tr.total_steps // tr.cfg.train.steps_per_call
 
   def one(key_init, scalars, data, key_data, key_train):
-    tr_v = dataclasses.replace(tr, cfg=with_scalars(tr.cfg, dict(zip(scalar_paths, scalars))))
+    cfg_v = with_scalars(tr.cfg, dict(zip(scalar_paths, scalars)))
+    lr = optim.schedule(cfg_v.optim, tr.total_steps)
+    tr_v = dataclasses.replace(tr, cfg=cfg_v, lr=lr, tx=optim.optimizer(cfg_v.optim, lr))
     step = train.make_train_step(tr_v)
     params = policy_net.init_params(tr.net, key_init, tr.info["obs_dim"])
     state = train.TrainState(step=jnp.zeros((), jnp.int32), params=params, ema_params=params,
-                             opt_state=tr.tx.init(params))
+                             opt_state=tr_v.tx.init(params))
 
     def body(state, _):
       batch = train.batch_for_step(tr_v, data, key_data, state.step)

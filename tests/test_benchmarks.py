@@ -90,3 +90,22 @@ def test_heads_chart_joins_runs_with_their_latency_rows(tmp_path):
   (tmp_path / "e" / "config.json").write_text(json.dumps(mse))
   with pytest.raises(SystemExit, match="no latency row for head/sampler/dtype"):
     chart.main(["--latency", str(latency), *runs, "--out", str(tmp_path / "heads2")])
+
+
+def test_group_sweep_trains_variants_in_one_graph_and_evaluates_them(tmp_path, pusht_zarr):
+  gs = script("group_sweep")
+  assert gs.parse_scalars("optim.lr=1e-4,3e-4 loss.alpha=1,2") == {"optim.lr": (1e-4, 3e-4),
+                                                                  "loss.alpha": (1.0, 2.0)}
+  with pytest.raises(ValueError, match="model.width.*cannot vary"):
+    gs.parse_scalars("model.width=64,128")
+  with pytest.raises(ValueError, match="one value per variant"):
+    gs.parse_scalars("optim.lr=1e-4,3e-4 loss.alpha=1")
+  with pytest.raises(SystemExit, match="no group trained"):
+    gs.main(["--exp", "pusht:smoke", "--out", str(tmp_path), "--budget-s", "0", "--group", "a", "", ""])
+  gs.main(["--exp", "pusht:smoke", "--out", str(tmp_path), "--seeds", "0", "--episodes", "2",
+           "--base", f"--set data.path={pusht_zarr} --set train.num_steps=10", "--budget-s", "600",
+           "--group", "base", "", "optim.lr=1e-4,3e-3"])
+  out = record(tmp_path / "group_sweep.json")
+  assert [r["label"] for r in out["rows"]] == ["base lr=0.0001", "base lr=0.003"]
+  assert all(r["episodes"] == 2 and r["steps"] == 10 and 0 <= r["max_reward"] <= 1 for r in out["rows"])
+  assert out["rows"][0]["final_loss"] != out["rows"][1]["final_loss"]  # the learning rate was used

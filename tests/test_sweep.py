@@ -59,6 +59,30 @@ def test_seeds_and_alphas_in_one_graph_equal_separate_runs():
   np.testing.assert_allclose(swapped[1][::-1], loss_KxC, rtol=1e-6)
 
 
+def test_optimiser_and_ema_scalars_in_one_graph_equal_a_separate_run():
+  """Learning rate, weight decay and the EMA's schedule vary inside a group too: the variant that changes all
+  four trains exactly as ``train.make_run_steps`` with those values set in the config."""
+  cfg = config.apply_overrides(config.load("bimodal:smoke"), ["train.num_steps=10"])
+  changed = {"optim.lr": 3e-3, "optim.weight_decay": 0.1, "ema.max_decay": 0.5, "ema.power": 1.0}
+  scalars = {p: (float(cfg[p.split(".")[0]][p.split(".")[1]]), v) for p, v in changed.items()}
+  tr = train.make_trainer(cfg)
+  keys = train.keys(cfg)
+  keys_K = {p: jnp.stack([keys[p]] * 2) for p in ("init", "data", "train")}
+  params_K, loss_KxC = sweep.make_group_train(tr, tuple(scalars))(
+      keys_K["init"], jnp.asarray(list(zip(*scalars.values())), jnp.float32), tr.train_data,
+      keys_K["data"], keys_K["train"])
+
+  tr_changed = train.make_trainer(config.apply_overrides(cfg, [f"{p}={v}" for p, v in changed.items()]))
+  run, state, losses = train.make_run_steps(tr_changed), train.init_state(tr_changed, keys["init"]), []
+  for _ in range(tr.total_steps // cfg.train.steps_per_call):
+    state, metrics = run(state, tr_changed.train_data, keys["data"], keys["train"])
+    losses.append(float(metrics["loss"]))
+  np.testing.assert_allclose(loss_KxC[1], losses, rtol=1e-5)
+  chex.assert_trees_all_close(_without_key_bias(jax.tree.map(lambda x: x[1], params_K)),
+                              _without_key_bias(train.eval_params(tr_changed.cfg, state)), rtol=1e-5, atol=1e-6)
+  assert not np.allclose(loss_KxC[0], loss_KxC[1])  # the defaults (variant 0) train differently
+
+
 def test_only_shape_free_scalars_vary_inside_a_group():
   cfg = config.load("bimodal:smoke")
   assert sweep.with_scalars(cfg, {"loss.alpha": 1.5}).loss.alpha == 1.5 and cfg.loss.alpha == 1.0

@@ -5,6 +5,7 @@ import json
 import chex
 import jax
 import jax.numpy as jnp
+import ml_collections
 import numpy as np
 import pytest
 
@@ -49,6 +50,19 @@ def test_ema_schedule_matches_diffusion_policy():
   decays = [float(optim.ema_decay(cfg, jnp.int32(s))) for s in (0, 1, 2, 11, 10**9)]
   # DP EMAModel: step n = optimization_step - 1; decay = 1 - (1 + n)^-0.75, 0 for n <= 0
   np.testing.assert_allclose(decays, [0.0, 0.0, 1 - 2 ** -0.75, 1 - 11 ** -0.75, 0.9999], rtol=1e-5)
+
+
+def test_lr_schedule_warms_up_then_decays_as_a_cosine():
+  cfg = smoke("optim.lr=2e-3", "optim.warmup_steps=10").optim
+  lr = optim.schedule(cfg, 110)  # 10 warmup steps, then 100 of cosine from 2e-3 down to 0
+  got = [float(lr(jnp.int32(s))) for s in (0, 5, 10, 60, 110, 500)]
+  np.testing.assert_allclose(got, [0.0, 1e-3, 2e-3, 1e-3, 0.0, 0.0], atol=1e-9)
+  const = optim.schedule(smoke("optim.lr=2e-3", "optim.schedule=constant", "optim.warmup_steps=4").optim, 50)
+  np.testing.assert_allclose([float(const(jnp.int32(s))) for s in (2, 4, 49)], [1e-3, 2e-3, 2e-3], rtol=1e-6)
+  # the peak may be a traced array (ejax.sweep varies it inside one graph)
+  traced = jax.jit(lambda peak: optim.schedule(ml_collections.ConfigDict({**cfg.to_dict(), "lr": peak}),
+                                               110)(jnp.int32(60)))
+  np.testing.assert_allclose(float(traced(jnp.float32(4e-3))), 2e-3, rtol=1e-6)
 
 
 def test_resume_reproduces_uninterrupted_run(tmp_path):

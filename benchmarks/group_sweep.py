@@ -82,7 +82,8 @@ def main(argv=None) -> int:
         [{"group": t.name, "variants": t.variants, "train_s": t.seconds["train_s"],
           "final_loss": t.loss_CxK[-1].tolist()} for t in trained], indent=2))
     print(f"== {name}: {len(g.variants)} models x {g.trainer.total_steps} steps in "
-          f"{g.seconds['train_s']:.0f} s (incl. compile); final loss per model {[round(float(x), 4) for x in final]}", flush=True)
+          f"{g.seconds['train_s']:.0f} s (incl. compile); final loss per model "
+          f"{[round(float(x), 4) for x in final]}", flush=True)
   if not trained:
     raise SystemExit("no group trained inside the budget")
   results, _, timing = sweep.evaluate_groups(trained, args.episodes, jax.random.key(0))
@@ -90,18 +91,21 @@ def main(argv=None) -> int:
   by_name = {g.name: g for g in trained}
   for r in rows:
     g = by_name[r["group"]]
-    r.update(overrides=" ".join(base + dict((n, o) for n, o, _ in groups)[g.name]), steps=g.trainer.total_steps,
-             train_s=g.seconds["train_s"], batch_size=g.cfg.train.batch_size, final_loss=float(
-                 np.mean([g.loss_CxK[-1][k] for k, v in enumerate(g.variants) if all(v[q] == r[q] for q in v
-                                                                                      if q != "seed")])))
+    members = [k for k, v in enumerate(g.variants) if all(v[q] == r[q] for q in v if q != "seed")]
+    overrides = " ".join(base + dict((n, o) for n, o, _ in groups)[g.name])
+    r.update(overrides=overrides, steps=g.trainer.total_steps, train_s=g.seconds["train_s"],
+             batch_size=g.cfg.train.batch_size,
+             final_loss=float(np.mean(g.loss_CxK[-1][members])))
     r["label"] = r["group"] + "".join(f" {k.split('.')[1]}={r[k]:g}" for k in sweep.SCALARS if k in r)
   print(sweep.format_table(rows, metric="max_reward", label="label"))
   print(sweep.format_table(rows, metric="success", label="label"))
-  print(f"evaluation: {sum(len(g.variants) for g in trained)} models x {args.episodes} episodes in one graph, "
-        f"{timing['run_s']:.1f} s after a {timing['compile_s']:.1f} s compile", flush=True)
-  summary = {"rows": rows, "skipped": skipped, "eval": timing, "episodes": args.episodes, "seeds": args.seeds,
-             "device": report.device_name(), "commit": report.git_commit(),
-             "command": "python benchmarks/group_sweep.py " + shlex.join(sys.argv[1:] if argv is None else argv)}
+  models = sum(len(g.variants) for g in trained)
+  print(f"evaluation: {models} models x {args.episodes} episodes in one graph, {timing['run_s']:.1f} s "
+        f"after a {timing['compile_s']:.1f} s compile", flush=True)
+  summary = {"rows": rows, "skipped": skipped, "eval": timing, "episodes": args.episodes,
+             "seeds": args.seeds, "device": report.device_name(), "commit": report.git_commit()}
+  argv = sys.argv[1:] if argv is None else argv
+  summary["command"] = "python benchmarks/group_sweep.py " + shlex.join(argv)
   (out / "group_sweep.json").write_text(json.dumps(summary, indent=2, default=float))
   return 0
 

@@ -78,8 +78,9 @@ def test_optimiser_and_ema_scalars_in_one_graph_equal_a_separate_run():
     state, metrics = run(state, tr_changed.train_data, keys["data"], keys["train"])
     losses.append(float(metrics["loss"]))
   np.testing.assert_allclose(loss_KxC[1], losses, rtol=1e-5)
-  chex.assert_trees_all_close(_without_key_bias(jax.tree.map(lambda x: x[1], params_K)),
-                              _without_key_bias(train.eval_params(tr_changed.cfg, state)), rtol=1e-5, atol=1e-6)
+  model_1 = _without_key_bias(jax.tree.map(lambda x: x[1], params_K))
+  chex.assert_trees_all_close(model_1, _without_key_bias(train.eval_params(tr_changed.cfg, state)),
+                              rtol=1e-5, atol=1e-6)
   assert not np.allclose(loss_KxC[0], loss_KxC[1])  # the defaults (variant 0) train differently
 
 

@@ -5,6 +5,7 @@ import importlib.util
 import json
 import pathlib
 
+import numpy as np
 import pytest
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
@@ -47,11 +48,31 @@ def test_train_throughput(tmp_path, pusht_zarr):
   assert row["achieved_tflops"] == pytest.approx(row["flops_per_step"] * row["steps_per_s"] / 1e12)
 
 
+def check_paired(per_ep: dict, row: dict, episodes: int) -> None:
+  """The per-episode file's paired summary, recomputed by hand from its arrays."""
+  e, g = per_ep["ejax"], per_ep["peer"]
+  assert per_ep["seeds"] == list(range(100000, 100000 + episodes))
+  assert all(len(x[k]) == episodes for x in (e, g) for k in ("max_reward", "success"))
+  assert row["ejax_score"] == pytest.approx(np.mean(e["max_reward"]))
+  assert row["peer_score"] == pytest.approx(np.mean(g["max_reward"]))
+  paired = per_ep["paired"]
+  assert paired == row["paired"] and paired["episodes"] == episodes
+  for name in ("max_reward", "success"):
+    d = np.subtract(e[name], g[name])
+    half = 1.96 * d.std(ddof=1) / np.sqrt(episodes)
+    assert paired[name]["diff"] == pytest.approx(d.mean())
+    assert paired[name]["diff_ci95"] == pytest.approx([d.mean() - half, d.mean() + half])
+  if not np.isnan(paired["score_corr"]):
+    assert paired["score_corr"] == pytest.approx(np.corrcoef(e["max_reward"], g["max_reward"])[0, 1])
+  assert sum(paired[f"success_{k}"] for k in ("both", "ejax_only", "peer_only", "neither")) == episodes
+
+
 def test_peer_and_ejax_on_the_same_episodes(tmp_path):
   """gym-pusht in 2 worker processes and ejax's evaluator, the same 3 episodes and policy."""
-  out = tmp_path / "peer.json"
+  out, per_episode = tmp_path / "peer.json", tmp_path / "per_episode.json"
   assert script("peer_gym_pusht").main(["--exp", "pusht:smoke", "--episodes", "3", "--workers", "2",
-                                        "--max-steps", "8", "--out", str(out)]) == 0
+                                        "--max-steps", "8", "--out", str(out),
+                                        "--per-episode", str(per_episode)]) == 0
   (row,) = record(out)["rows"]
   assert row["episodes"] == 3 and row["workers"] == 2
   assert row["peer_wall_s"] > 0 and row["ejax_wall_s"] > 0
@@ -59,6 +80,35 @@ def test_peer_and_ejax_on_the_same_episodes(tmp_path):
   # the same random policy from the same states scores alike in both simulators (a loose check: the
   # policy is untrained, the episodes 8 steps)
   assert 0 <= row["peer_score"] <= 1 and abs(row["peer_score"] - row["ejax_score"]) < 0.1
+  assert row["noise"] == "per-batch"
+  check_paired(json.loads(per_episode.read_text()), row, 3)
+
+
+def test_peer_paired_noise_is_per_episode(tmp_path):
+  """Under --paired-noise an episode's actions do not depend on the batch it is planned in, and both
+  simulators, fed the same noise from the same states, end 8 steps of a random policy alike."""
+  import jax
+  import jax.numpy as jnp
+  peer = script("peer_gym_pusht")
+  def noisy(params, hist_NxTxO, key):  # (N, 1, 2): the last observation plus the batch's noise
+    return hist_NxTxO[:, -1:] + jax.random.normal(key, (len(hist_NxTxO), 1, 2))
+
+  act = peer.per_episode_noise(noisy)
+  hist = jnp.arange(8, dtype=jnp.float32).reshape(2, 2, 2)
+  key = jax.random.key(0)
+  both = act(None, hist, key, jnp.array([7, 9], jnp.uint32))
+  alone = act(None, hist[1:], key, jnp.array([9], jnp.uint32))
+  np.testing.assert_array_equal(both[1], alone[0])
+  assert not np.allclose(both[0] - hist[0, -1:], both[1] - hist[1, -1:])  # other seeds, other noise
+
+  out, per_episode = tmp_path / "peer.json", tmp_path / "per_episode.json"
+  assert peer.main(["--exp", "pusht:smoke", "--episodes", "3", "--workers", "2", "--max-steps", "8",
+                    "--paired-noise", "--out", str(out), "--per-episode", str(per_episode)]) == 0
+  (row,) = record(out)["rows"]
+  per_ep = json.loads(per_episode.read_text())
+  assert row["noise"] == "per-episode"
+  check_paired(per_ep, row, 3)
+  np.testing.assert_allclose(per_ep["ejax"]["max_reward"], per_ep["peer"]["max_reward"], atol=0.02)
 
 
 def test_heads_chart_joins_runs_with_their_latency_rows(tmp_path):

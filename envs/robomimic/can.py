@@ -51,6 +51,7 @@ class Can(task.ArmTask):
   PAD_FRICTION = "1 1 0.005 0.0001 0.0001"
   SOLREF = "0.01 1"
   SOLIMP = None
+  WALL_GRIPPER_GEOMS = ("left_finger", "right_finger", "left_pad", "right_pad")
 
   def objects_xml(self) -> str:
     cyl = CAN_HALF_HEIGHT - CAN_RADIUS
@@ -62,13 +63,16 @@ class Can(task.ArmTask):
       <freejoint name="can"/>
       <inertial pos="0 0 0" mass="0.1" diaginertia="1.2e-4 1.2e-4 5.4e-5"/>
       <geom name="can" type="capsule" size="{CAN_RADIUS} {cyl}" rgba="0.8 0.1 0.1 1"/>
-      <geom name="can_base" type="box" size="0.025 0.025 0.004" pos="0 0 {-CAN_HALF_HEIGHT + 0.004}"/>
+      <geom name="can_floor" type="cylinder" size="{CAN_RADIUS} {CAN_HALF_HEIGHT}" rgba="0.8 0.1 0.1 0.3"/>
     </body>"""
 
   def pairs_xml(self) -> str:
-    return "\n".join([panda.pair("can_base", "floor"),
-                      panda.gripper_pairs("can", pad_friction=self.PAD_FRICTION, solref=self.SOLREF,
-                                          solimp=self.SOLIMP)])
+    walls = [f"{b}_wall{i}" for b in ("bin1", "bin2") for i in range(4)]
+    return "\n".join([panda.pair("can_floor", "floor")]
+                     + [panda.pair("can", w) for w in walls]
+                     + [panda.pair(g, w) for g in self.WALL_GRIPPER_GEOMS for w in walls]
+                     + [panda.gripper_pairs("can", pad_friction=self.PAD_FRICTION, solref=self.SOLREF,
+                                            solimp=self.SOLIMP)])
 
   def sample_object_init(self, key) -> jax.Array:
     key_x, key_y, key_yaw = jax.random.split(key, 3)

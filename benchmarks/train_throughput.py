@@ -7,17 +7,20 @@ writes JSON (figures, card, batch, commit, command) to --out. Each row also carr
 one optimizer step (``flops_per_step``, from the lowered step's cost analysis: matmuls and elementwise,
 forward and backward) and the rate it implies (``achieved_tflops``): set against the card's peak, it says
 whether the step is compute-bound or waits on something else (launches, memory, the data gather).
+``--profile DIR`` then traces a few more calls with ``jax.profiler`` (``ejax.profiling``): the row gets the
+costliest device ops and the device's busy fraction, and DIR/<dtype>/ keeps the trace.
 """
 
 from __future__ import annotations
 
 import argparse
+import pathlib
 import sys
 import time
 
 import jax
 
-from ejax import config, report, train
+from ejax import config, profiling, report, train
 from ejax.model import policy_net
 
 
@@ -31,7 +34,7 @@ def step_flops(tr, state, k) -> float | None:
   return flops if flops > 0 else None
 
 
-def measure(cfg, calls: int) -> dict:
+def measure(cfg, calls: int, profile_dir: pathlib.Path | None = None) -> dict:
   tr = train.make_trainer(cfg)
   k = train.keys(cfg)
   state = train.init_state(tr, k["init"])
@@ -46,7 +49,14 @@ def measure(cfg, calls: int) -> dict:
   jax.block_until_ready(state)
   seconds = time.perf_counter() - t0
   steps = calls * cfg.train.steps_per_call
-  return {"compute_dtype": cfg.model.compute_dtype, "batch_size": cfg.train.batch_size,
+  prof = None
+  if profile_dir is not None:
+    def one_call():
+      nonlocal state
+      state, _ = jax.block_until_ready(run(state, tr.train_data, k["data"], k["train"]))
+    prof = profiling.profile(one_call, 3, profile_dir / cfg.model.compute_dtype)
+    print(profiling.format_top(prof), flush=True)
+  return {"profile": prof,"compute_dtype": cfg.model.compute_dtype, "batch_size": cfg.train.batch_size,
           "steps_per_call": cfg.train.steps_per_call, "steps_per_s": steps / seconds,
           "samples_per_s": steps * cfg.train.batch_size / seconds, "first_call_s": compile_s,
           "loss": float(m["loss"]), "params": policy_net.count_params(state.params), "flops_per_step": flops,
@@ -60,11 +70,12 @@ def main(argv=None) -> int:
   p.add_argument("--dtypes", nargs="+", default=["float32", "bfloat16"])
   p.add_argument("--calls", type=int, default=20)
   p.add_argument("--out", default="benchmarks/results/train_throughput.json")
+  p.add_argument("--profile", type=pathlib.Path, default=None, help="trace a few calls into this directory")
   args = p.parse_args(argv)
   rows = []
   for dtype in args.dtypes:
     cfg = config.apply_overrides(config.load(args.exp), args.overrides + [f"model.compute_dtype={dtype}"])
-    rows.append(measure(cfg, args.calls))
+    rows.append(measure(cfg, args.calls, args.profile))
     r = rows[-1]
     print(f"{dtype:9s} batch {r['batch_size']}: {r['steps_per_s']:.1f} steps/s, "
           f"{r['samples_per_s']:.0f} samples/s (first call {r['first_call_s']:.1f} s)", flush=True)

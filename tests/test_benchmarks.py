@@ -38,8 +38,10 @@ def test_latency_rows_per_head_and_sampler(tmp_path):
 def test_train_throughput(tmp_path, pusht_zarr):
   out = tmp_path / "train.json"
   assert script("train_throughput").main(["--exp", "pusht:smoke", "--set", f"data.path={pusht_zarr}",
-                                          "--dtypes", "float32", "--calls", "2", "--out", str(out)]) == 0
+                                          "--dtypes", "float32", "--calls", "2", "--out", str(out),
+                                          "--profile", str(tmp_path / "prof")]) == 0
   (row,) = record(out)["rows"]
+  assert row["profile"]["top"] and (tmp_path / "prof" / "float32" / "plugins" / "profile").is_dir()
   assert row["batch_size"] == 32 and row["steps_per_s"] > 0 and row["samples_per_s"] == pytest.approx(
       row["steps_per_s"] * 32)
   # forward + backward touch every dense weight at least 3 times per sample, 2 FLOPs each (multiply, add)

@@ -8,9 +8,9 @@ nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv
 R=runs/A; mkdir -p $R
 T0=$(date +%s); el() { echo "[t=$(( $(date +%s) - T0 ))s] $*"; }
 el env; python benchmarks/env_throughput.py --out $R/env_throughput.json
-el latency; python benchmarks/latency.py --heads energy mse diffusion --calls 300 --out $R/latency.json
+el latency; python benchmarks/latency.py --heads energy mse diffusion --calls 1000 --profile $R/prof_latency --out $R/latency.json
 el eval; python benchmarks/eval_throughput.py --repeats 2 --out $R/eval_throughput.json
-el train_lowdim; python benchmarks/train_throughput.py --exp pusht $PUSHT_HDF5 --dtypes bfloat16 --calls 30 --out $R/train_throughput.json
+el train_lowdim; python benchmarks/train_throughput.py --exp pusht $PUSHT_HDF5 --dtypes bfloat16 float32 --calls 30 --profile $R/prof_train --out $R/train_throughput.json
 el latency_img; python benchmarks/latency.py --exp pusht_image --heads energy --dtypes bfloat16 float32 --calls 300 --out $R/latency_image.json
 el eval_img; python benchmarks/eval_throughput.py --exp pusht_image --repeats 1 --out $R/eval_throughput_image.json
 el done

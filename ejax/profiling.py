@@ -1,0 +1,84 @@
+"""Where the time goes: a ``jax.profiler`` trace of a few calls, reduced to a table of the costliest ops.
+
+    prof = profiling.profile(lambda: fn(...), calls=5, out_dir="runs/prof/train")
+    print(profiling.format_top(prof))
+
+``profile`` runs ``fn`` (which must block until its result is ready) ``calls`` times inside
+``jax.profiler.trace`` with a Perfetto trace, then ``top_ops`` sums the duration of every complete event per
+op name on the device's timelines (GPU kernels and copies on ``/device:GPU:*``; on a CPU, where there is no
+device timeline, the host's) and ``busy`` is the device's summed kernel time over the wall time of the
+calls. A low ``busy`` says the device waits (launches, the host, synchronisation); a high one with a few
+matmul kernels on top says the step is compute-bound. The trace directory stays, for TensorBoard's profile
+plugin or ui.perfetto.dev.
+"""
+
+from __future__ import annotations
+
+import collections
+import gzip
+import json
+import pathlib
+import time
+from collections.abc import Callable
+
+import jax
+
+
+def trace_file(out_dir: str | pathlib.Path) -> pathlib.Path:
+  """The newest ``*.trace.json.gz`` under ``out_dir`` (jax.profiler writes plugins/profile/<run>/)."""
+  files = sorted(pathlib.Path(out_dir).glob("plugins/profile/*/*.trace.json.gz"),
+                 key=lambda p: p.stat().st_mtime)
+  if not files:
+    raise FileNotFoundError(f"no *.trace.json.gz under {out_dir}/plugins/profile: was the trace captured?")
+  return files[-1]
+
+
+def top_ops(path: str | pathlib.Path, k: int = 15) -> tuple[list[dict], dict]:
+  """(rows, totals) of a Perfetto trace: rows = the ``k`` op names with the most summed time on the device
+  timelines (host's if there is no device), each {name, process, total_us, count, share}; totals =
+  {"timeline": "device" | "host", "total_us": all ops' time there, "span_us": first start to last end}."""
+  events = json.load(gzip.open(path, "rt"))
+  events = events["traceEvents"] if isinstance(events, dict) else events
+  names = {e["pid"]: e.get("args", {}).get("name", "") for e in events
+           if e.get("ph") == "M" and e.get("name") == "process_name"}
+  complete = [e for e in events if e.get("ph") == "X" and "dur" in e]
+  device = [e for e in complete if "/device:" in names.get(e["pid"], "")]
+  timeline, chosen = ("device", device) if device else ("host", complete)
+  sums, counts = collections.Counter(), collections.Counter()
+  for e in chosen:
+    key = (e["name"], names.get(e["pid"], ""))
+    sums[key] += float(e["dur"])
+    counts[key] += 1
+  total = sum(sums.values())
+  rows = [{"name": n, "process": proc, "total_us": us, "count": counts[(n, proc)],
+           "share": us / total if total else 0.0} for (n, proc), us in sums.most_common(k)]
+  span = (max(e["ts"] + e["dur"] for e in chosen) - min(e["ts"] for e in chosen)) if chosen else 0.0
+  return rows, {"timeline": timeline, "total_us": total, "span_us": float(span)}
+
+
+def profile(fn: Callable[[], object], calls: int, out_dir: str | pathlib.Path, k: int = 15) -> dict:
+  """Trace ``calls`` calls of ``fn`` (already compiled and warm) and reduce the trace (``top_ops``).
+
+  Returns {"top": rows, "timeline", "op_us_per_call", "wall_us_per_call", "busy", "trace": path};
+  ``busy`` = summed op time / wall time (on the host timeline ops nest, so it can exceed 1 there)."""
+  out_dir = pathlib.Path(out_dir)
+  out_dir.mkdir(parents=True, exist_ok=True)
+  with jax.profiler.trace(str(out_dir), create_perfetto_trace=True):
+    t0 = time.perf_counter()
+    for _ in range(calls):
+      fn()
+    wall = time.perf_counter() - t0
+  path = trace_file(out_dir)
+  rows, totals = top_ops(path, k)
+  wall_us = wall * 1e6 / calls
+  op_us = totals["total_us"] / calls
+  return {"top": rows, "timeline": totals["timeline"], "op_us_per_call": op_us, "wall_us_per_call": wall_us,
+          "busy": op_us / wall_us if wall_us else 0.0, "trace": str(path)}
+
+
+def format_top(prof: dict, n: int = 10) -> str:
+  lines = [f"{prof['timeline']} timeline: {prof['op_us_per_call']:.0f} us of ops per call over "
+           f"{prof['wall_us_per_call']:.0f} us wall (busy {prof['busy']:.2f})"]
+  for r in prof["top"][:n]:
+    lines.append(f"  {100 * r['share']:5.1f}%  {r['total_us']:10.0f} us  x{r['count']:<5d} {r['name'][:90]}")
+  return "\n".join(lines)

@@ -1,0 +1,43 @@
+"""ejax.profiling: a trace reduced to its costliest ops (hand-made trace), and a real capture."""
+
+import gzip
+import json
+
+import jax
+import jax.numpy as jnp
+import pytest
+
+from ejax import profiling
+
+
+def test_top_ops_sums_the_device_timeline_by_op(tmp_path):
+  events = [
+      {"ph": "M", "name": "process_name", "pid": 1, "args": {"name": "/host:CPU"}},
+      {"ph": "M", "name": "process_name", "pid": 2, "args": {"name": "/device:GPU:0"}},
+      {"ph": "X", "pid": 1, "tid": 1, "name": "PjitFunction(step)", "ts": 0, "dur": 900},  # host: ignored
+      {"ph": "X", "pid": 2, "tid": 7, "name": "gemm", "ts": 10, "dur": 300},
+      {"ph": "X", "pid": 2, "tid": 7, "name": "fusion.3", "ts": 320, "dur": 50},
+      {"ph": "X", "pid": 2, "tid": 7, "name": "gemm", "ts": 400, "dur": 100},
+      {"ph": "i", "pid": 2, "tid": 7, "name": "marker", "ts": 450},  # not a complete event
+  ]
+  path = tmp_path / "t.trace.json.gz"
+  with gzip.open(path, "wt") as f:
+    json.dump({"traceEvents": events}, f)
+  rows, totals = profiling.top_ops(path, k=5)
+  assert [(r["name"], r["total_us"], r["count"]) for r in rows] == [("gemm", 400.0, 2), ("fusion.3", 50.0, 1)]
+  assert rows[0]["share"] == pytest.approx(400 / 450) and rows[0]["process"] == "/device:GPU:0"
+  assert totals == {"timeline": "device", "total_us": 450.0, "span_us": 490.0}
+  rows, totals = profiling.top_ops(path, k=1)
+  assert len(rows) == 1 and totals["total_us"] == 450.0  # the total counts every op, not just the top k
+
+
+def test_profile_captures_a_trace_of_the_calls(tmp_path):
+  f = jax.jit(lambda x: jnp.tanh(x @ x).sum())
+  x = jnp.ones((64, 64))
+  f(x).block_until_ready()
+  prof = profiling.profile(lambda: f(x).block_until_ready(), 3, tmp_path / "prof")
+  assert prof["trace"].endswith(".trace.json.gz") and prof["top"] and prof["wall_us_per_call"] > 0
+  assert prof["timeline"] in ("host", "device") and prof["op_us_per_call"] > 0
+  assert profiling.format_top(prof).count("\n") == min(len(prof["top"]), 10)
+  with pytest.raises(FileNotFoundError, match="no \\*.trace.json.gz"):
+    profiling.trace_file(tmp_path / "empty")

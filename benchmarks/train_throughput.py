@@ -56,7 +56,7 @@ def measure(cfg, calls: int, profile_dir: pathlib.Path | None = None) -> dict:
       state, _ = jax.block_until_ready(run(state, tr.train_data, k["data"], k["train"]))
     prof = profiling.profile(one_call, 3, profile_dir / cfg.model.compute_dtype)
     print(profiling.format_top(prof), flush=True)
-  return {"profile": prof,"compute_dtype": cfg.model.compute_dtype, "batch_size": cfg.train.batch_size,
+  return {"profile": prof, "compute_dtype": cfg.model.compute_dtype, "batch_size": cfg.train.batch_size,
           "steps_per_call": cfg.train.steps_per_call, "steps_per_s": steps / seconds,
           "samples_per_s": steps * cfg.train.batch_size / seconds, "first_call_s": compile_s,
           "loss": float(m["loss"]), "params": policy_net.count_params(state.params), "flops_per_step": flops,

@@ -24,10 +24,24 @@ def schedule(optim_cfg: ml_collections.ConfigDict, total_steps: int) -> optax.Sc
   return lambda count: lr * shape(count)
 
 
+def decay_mask(optim_cfg: ml_collections.ConfigDict):
+  """Which leaves weight decay touches: ``optim.decay`` = "all" (every parameter) or "kernels" (only the
+  dense / attention kernels: Diffusion Policy's transformer exempts biases, LayerNorm, embeddings and
+  position embeddings)."""
+  how = optim_cfg.get("decay", "all")
+  if how == "all":
+    return None
+  if how == "kernels":
+    return lambda params: jax.tree_util.tree_map_with_path(
+        lambda path, _: getattr(path[-1], "key", None) == "kernel", params)
+  raise ValueError(f"unknown optim.decay {how!r}; valid: all, kernels")
+
+
 def optimizer(optim_cfg: ml_collections.ConfigDict, lr: optax.Schedule) -> optax.GradientTransformation:
   return optax.chain(
       optax.clip_by_global_norm(optim_cfg.grad_clip),
-      optax.adamw(lr, b1=optim_cfg.b1, b2=optim_cfg.b2, weight_decay=optim_cfg.weight_decay),
+      optax.adamw(lr, b1=optim_cfg.b1, b2=optim_cfg.b2, weight_decay=optim_cfg.weight_decay,
+                  mask=decay_mask(optim_cfg)),
   )
 
 

@@ -57,6 +57,7 @@ def base_config() -> ml_collections.ConfigDict:
   cfg.optim.b1 = 0.9
   cfg.optim.b2 = 0.95
   cfg.optim.weight_decay = 1e-3
+  cfg.optim.decay = "all"             # all | kernels (DP-T: no decay on biases, norms, embeddings)
   cfg.optim.warmup_steps = 500
   cfg.optim.schedule = "cosine"       # cosine | constant
   cfg.optim.grad_clip = 1.0

@@ -7,6 +7,7 @@ import jax
 import jax.numpy as jnp
 import ml_collections
 import numpy as np
+import optax
 import pytest
 
 from ejax import checkpoint, config, metrics_log, optim, train
@@ -63,6 +64,23 @@ def test_lr_schedule_warms_up_then_decays_as_a_cosine():
   traced = jax.jit(lambda peak: optim.schedule(ml_collections.ConfigDict({**cfg.to_dict(), "lr": peak}),
                                                110)(jnp.int32(60)))
   np.testing.assert_allclose(float(traced(jnp.float32(4e-3))), 2e-3, rtol=1e-6)
+
+
+def test_weight_decay_on_kernels_only_leaves_biases_and_embeddings_alone():
+  params = {"fc": {"kernel": jnp.ones((2, 2)), "bias": jnp.ones(2)}, "pos_emb": jnp.ones((3, 2)),
+            "ln": {"scale": jnp.ones(2)}}
+  zero = jax.tree.map(jnp.zeros_like, params)
+  for how, kept in (("kernels", 1.0), ("all", 0.95)):
+    cfg = smoke("optim.weight_decay=0.5", f"optim.decay={how}", "optim.schedule=constant",
+                "optim.warmup_steps=0").optim
+    tx = optim.optimizer(cfg, lambda count: 0.1)
+    updates, _ = tx.update(zero, tx.init(params), params)  # zero gradients: only the decay moves a leaf
+    new = optax.apply_updates(params, updates)
+    np.testing.assert_allclose(new["fc"]["kernel"], 0.95)  # 1 - lr * wd
+    for leaf in (new["fc"]["bias"], new["pos_emb"], new["ln"]["scale"]):
+      np.testing.assert_allclose(leaf, kept)
+  with pytest.raises(ValueError, match="optim.decay"):
+    optim.optimizer(smoke("optim.decay=none").optim, lambda count: 0.1)
 
 
 def test_resume_reproduces_uninterrupted_run(tmp_path):

@@ -53,18 +53,26 @@ def random_act_fn(low: float, high: float, n_action_steps: int, action_dim: int 
   return act
 
 
+def recorded_state_fn(env) -> Callable:
+  """What a trace keeps of an (unbatched) env state: the env's ``record_state``, else ``obs["state"]``."""
+  return getattr(env, "record_state", None) or (lambda state: state.obs["state"])
+
+
 def make_rollout(env, act_fn: ActFn, obs_fn: Callable, obs_horizon: int, n_action_steps: int,
                  max_steps: int, record: int = 0):
   """Returns ``rollout(params, init_states_Nx5, key) -> (results, trace)``, pure and jittable.
 
   ``obs_fn(env_obs_batched) -> (N, O)``, or a pytree of (N, ...) arrays (frames + low-dim); ``record``
-  > 0 keeps every step's ``obs["state"]``, action and reward of the first ``record`` episodes in
-  ``trace`` (for videos and MCAP logs)."""
+  > 0 keeps every step's recorded state (the env's ``record_state(state)``, default ``obs["state"]``:
+  what its ``render_state`` draws), action and reward of the first ``record`` episodes in ``trace``,
+  and the recorded state after reset as ``initial_state`` (for videos and MCAP logs)."""
   num_rounds = math.ceil(max_steps / n_action_steps)
   step_v = jax.vmap(env.step)
+  record_v = jax.vmap(recorded_state_fn(env))
 
   def rollout(params, init_states_Nx5, key):
     state = jax.vmap(env.reset_to)(init_states_Nx5)
+    initial = record_v(state)[:record] if record else None
     # DP pads the history with the first observation; a pytree for image policies (frames + low-dim)
     hist_NxTxO = jax.tree.map(lambda x: jnp.repeat(x[:, None], obs_horizon, axis=1), obs_fn(state.obs))
 
@@ -75,7 +83,7 @@ def make_rollout(env, act_fn: ActFn, obs_fn: Callable, obs_horizon: int, n_actio
                           obs_fn(state.obs))
       out = {}
       if record:
-        out = {"state": state.obs["state"][:record], "action": act_Nx2[:record],
+        out = {"state": record_v(state)[:record], "action": act_Nx2[:record],
                "reward": state.reward[:record], "done": state.done[:record]}
       return (state, hist), out
 
@@ -89,7 +97,7 @@ def make_rollout(env, act_fn: ActFn, obs_fn: Callable, obs_horizon: int, n_actio
     trace = jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:])[:max_steps], trace)
     results = env.episode_results(state)  # the env's own: PushT's coverage-based, a task's success
     if record:
-      trace["initial_state"] = init_states_Nx5[:record]
+      trace["initial_state"] = initial
     return results, trace
 
   return rollout

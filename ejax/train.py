@@ -304,7 +304,6 @@ def finish(tr: Trainer, state: TrainState, workdir: pathlib.Path, evaluator, log
              "data": {k: v for k, v in tr.info.items() if isinstance(v, (int, float, str))}}
   if evaluator:
     from ejax import record
-    from envs.pusht import render
     episodes = cfg.eval.final_episodes or cfg.eval.num_envs
     final, _, trace, run_s = evaluator.run(eval_params(cfg, state), episodes, cfg.eval.seed_start,
                                            cfg.eval.record_episodes)
@@ -313,7 +312,9 @@ def finish(tr: Trainer, state: TrainState, workdir: pathlib.Path, evaluator, log
                    protocol_score=evaluator.protocol_score(), best_k=cfg.eval.best_k,
                    eval_history=evaluator.history)
     if cfg.eval.record_episodes and sharding.is_main_process():
-      record.write_videos(trace, workdir / "videos", lambda s: render.render(s, 256))
+      render = getattr(evaluator.env, "render_state", None)  # an env without one gets the MCAP alone
+      if render is not None:
+        record.write_videos(trace, workdir / "videos", lambda s: render(s, 256))
       record.write_mcap(trace, workdir / "episodes.mcap")
     if progress:
       ms = final["max_reward"]

@@ -10,7 +10,7 @@ import pytest
 from mujoco import mjx
 
 from envs import registry
-from envs.robomimic import can, osc
+from envs.robomimic import can, osc, panda
 
 
 @pytest.fixture(scope="module")
@@ -108,3 +108,89 @@ def test_mjx_matches_cpu_mujoco_through_a_can_grasp(env, grasp_trace):
   assert err[:, :7].max() < 2e-4, err[:, :7].max()                          # arm joints, rad
   assert err[:, 7:9].max() < 2e-5, err[:, 7:9].max()                        # fingers, m
   assert err[:, can.CAN_QPOS][:, :3].max() < 2e-4, err[:, can.CAN_QPOS][:, :3].max()  # can position, m
+
+
+# -- the can and the fingers against the bin floor and walls (MJX) ----------------------------------
+_S = float(np.sqrt(0.5))
+_WALL_X = can.BIN1_2[0] - can.BIN_SIZE_2[0] / 2 + can.WALL_HALF_THICK  # bin1's -x wall, inner face
+_WALL_Y = can.BIN1_2[1] + can.BIN_SIZE_2[1] / 2 - can.WALL_HALF_THICK  # bin1's +y wall (towards bin2)
+_UP_Z, _LYING_Z = can.FLOOR + can.CAN_HALF_HEIGHT, can.FLOOR + can.CAN_RADIUS
+_AT_X, _AT_Y = _WALL_X + can.CAN_RADIUS, _WALL_Y - can.CAN_RADIUS  # can centre touching the wall
+_FINGER_OUT = panda.FINGER_RANGE + 0.0195  # open finger's outer face from the eef, along the finger axis
+# name: (can qpos: pos, quat wxyz; can qvel: linear, angular; gripper driven into bin1's +y wall)
+_FREE = {
+  "upright_drop": ([0.1, -0.25, _UP_Z + 0.05, 1, 0, 0, 0], [0] * 6, False),
+  "lying_drop": ([0.1, -0.25, _LYING_Z + 0.05, _S, _S, 0, 0], [0] * 6, False),
+  "upright_into_x_wall": ([_AT_X + 0.01, -0.25, _UP_Z, 1, 0, 0, 0], [-1, 0, 0, 0, 0, 0], False),
+  "lying_into_y_wall": ([0.1, _AT_Y - 0.01, _LYING_Z, _S, 0, _S, 0], [0, 1, 0, 0, 0, 0], False),
+  "gripper_into_y_wall": ([0.2, -0.4, _UP_Z, 1, 0, 0, 0], [0] * 6, True),
+}
+_FREE_STEPS, _DESCEND_STEPS = 30, 10
+
+
+@pytest.fixture(scope="module")
+def free_runs(env):
+  """Every case of _FREE from the arm's start pose in one compiled call (30 steps, 1.5 s): the can set
+  free in bin1, the arm holding still; or the open gripper lowered until its fingertips are 5 cm above
+  the floor (10 steps), then driven at full speed toward bin1's +y wall.
+  -> {name: (start state, actions (T, 7), qpos (T, nq), eef pos (T, 3))}."""
+  q_Cx7, v_Cx6, push_C = (jnp.array([c[i] for c in _FREE.values()], jnp.float32) for i in range(3))
+
+  def run(q_7, v_6, push):
+    start = env.reset_to(jnp.zeros(10))
+    data = start.data.replace(qpos=start.data.qpos.at[can.CAN_QPOS].set(q_7),
+                              qvel=start.data.qvel.at[panda.NV_ROBOT:].set(v_6))
+    start = start.replace(data=mjx.forward(env.mjx_model, data))
+
+    def body(state, t):
+      dz = (can.FLOOR + 0.058 - state.obs["robot0_eef_pos"][2]) / osc.POS_SCALE
+      a_7 = jnp.array([0.0, jnp.where(t >= _DESCEND_STEPS, 1.0, 0.0), jnp.clip(dz, -1, 1), 0, 0, 0, -1.0])
+      a_7 = jnp.where(push > 0, a_7, jnp.zeros(7))
+      state = env.step(state, a_7)
+      return state, (a_7, state.data.qpos, state.obs["robot0_eef_pos"])
+
+    return start, jax.lax.scan(body, start, jnp.arange(_FREE_STEPS))[1]
+
+  start, (act, qpos, eef) = jax.device_get(
+    jax.jit(jax.vmap(run), compiler_options=env.compiler_options)(q_Cx7, v_Cx6, push_C))
+  return {name: (jax.tree.map(lambda x, i=i: x[i], start), act[i], qpos[i], eef[i])
+          for i, name in enumerate(_FREE)}
+
+
+def test_a_dropped_can_comes_to_rest_on_the_bin_floor(free_runs):
+  """Dropped from 5 cm, the can rests on the floor upright (centre 6 cm up) or on its side (3.3 cm up)
+  and stays there; before the side capsule touched the floor, a can on its side sank through it."""
+  for name, rest_z in (("upright_drop", _UP_Z), ("lying_drop", _LYING_Z)):
+    can_z_T = free_runs[name][2][:, can.CAN_QPOS][:, 2]
+    np.testing.assert_allclose(can_z_T[-10:], rest_z, atol=1.5e-3, err_msg=name)  # the last 0.5 s
+    assert can_z_T.min() > rest_z - 0.015, (name, can_z_T.min())  # the impact sinks it < 1.5 cm
+
+
+def test_a_can_pushed_into_a_wall_stops_at_it(free_runs):
+  """Sent at 1 m/s toward bin1's -x wall (standing) and +y wall (on its side, rolling), the can stops with
+  its side at the wall's inner face: it never crosses it."""
+  x_T = free_runs["upright_into_x_wall"][2][:, can.CAN_QPOS][:, 0]
+  assert _AT_X - 3e-3 < x_T.min() < _AT_X + 3e-3, x_T.min() - _AT_X  # reached the wall, did not cross
+  y_T = free_runs["lying_into_y_wall"][2][:, can.CAN_QPOS][:, 1]
+  assert _AT_Y - 3e-3 < y_T.max() < _AT_Y + 3e-3, y_T.max() - _AT_Y
+
+
+def test_the_fingers_are_stopped_by_a_wall(free_runs):
+  """The open gripper driven sideways into bin1's +y wall below its top: the finger's outer face stops at
+  the wall (the eef at most 3 mm past where they touch), not through it into bin2."""
+  _, _, _, eef_Tx3 = free_runs["gripper_into_y_wall"]
+  assert eef_Tx3[_DESCEND_STEPS:, 2].max() < can.FLOOR + 2 * can.WALL_HALF_HEIGHT  # below the wall's top
+  touch_y = _WALL_Y - _FINGER_OUT
+  y_T = eef_Tx3[:, 1]
+  assert touch_y - 0.01 < y_T[-1] and y_T.max() < touch_y + 3e-3, y_T.max() - touch_y
+
+
+def test_mjx_matches_cpu_mujoco_on_the_floor_and_at_the_wall(env, free_runs):
+  """The drops and the gripper against the wall replayed on CPU MuJoCo (float64, its C collision) with the
+  same controller: same resting heights and the same stop at the wall."""
+  for name in ("upright_drop", "lying_drop", "gripper_into_y_wall"):
+    start, act_Tx7, qpos_TxQ, _ = free_runs[name]
+    cpu_TxQ = env.cpu_replay(start, act_Tx7)
+    err = np.abs(cpu_TxQ - qpos_TxQ)
+    assert err[:, :7].max() < 2e-3, (name, err[:, :7].max())                           # arm, rad
+    assert err[-10:, can.CAN_QPOS][:, 2].max() < 5e-4, (name, err[:, can.CAN_QPOS][:, 2].max())  # can z, m

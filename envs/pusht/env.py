@@ -96,6 +96,12 @@ class PushT:
   def reset(self, key) -> base.State:
     return self.reset_to(self.sample_initial_state(key))
 
+  @staticmethod
+  def render_state(state_5, size: int = 256) -> np.ndarray:
+    """A video frame (size, size, 3) uint8 of a recorded ``obs["state"]`` (host side, gym-pusht's look)."""
+    from envs.pusht import render
+    return render.render(state_5, size)
+
   def reset_to(self, init_state_5, legacy: bool | None = None, settle: bool = True) -> base.State:
     """Start an episode from (agent_x, agent_y, block_x, block_y, block_angle) as the reference's
     `_set_state`: write order `legacy` (default: the constructor's), then one settling substep."""

@@ -1,22 +1,32 @@
 """robosuite's PickPlaceCan: take the can from the left bin and put it in its quadrant of the right bin.
 
 Bins as robosuite's BinsArena: bin1 centred at (0.1, -0.25), bin2 at (0.1, 0.28), each 0.39 x 0.49 m,
-floor at z = 0.8; the Panda at (-0.5, -0.1, 0.912). Can placement as robosuite's single-object sampler:
-x ~ U(-0.145, 0.145), y ~ U(-0.195, 0.195) about bin1's centre, yaw ~ U(0, 2 pi), on the floor.
+floor at z = 0.8; the Panda at (-0.5, -0.1, 0.912). Can placement as robosuite's single-object sampler
+(x_range +-(0.39 / 2 - 0.05), y_range +-(0.49 / 2 - 0.05) about bin1's centre with
+ensure_object_boundary_in_range, which takes off the can's horizontal radius, 0.0354 from its
+horizontal_radius_site): x ~ U(-0.110, 0.110), y ~ U(-0.160, 0.160), yaw ~ U(0, 2 pi), on the floor.
 Success (robosuite's `not_in_bin` for the can's bin, quadrant 3): can centre with
 0.1 < x < 0.295, 0.28 < y < 0.525 and 0.8 < z < 0.9.
 object obs (14): Can_pos (3), Can_quat (4, xyzw), Can_to_robot0_eef_pos (3), Can_to_robot0_eef_quat (4)
 (the can's pose in the end-effector frame).
 
-Collision: the can is a vertical capsule (radius 0.033, 0.12 tall overall) for the gripper plus a thin
-box base that stands on the floor plane (MJX has no box-cylinder test); bin walls are visual only
-(nothing in the task pushes the can into one: the expert lifts it over them), so MJX checks 7 pairs.
+Collision (explicit pairs, all of them tests MJX has for these types; it has none for box-cylinder):
+* the can: a capsule (radius 0.033) for its side, against the gripper, the eight bin walls and the floor,
+  and a thin box base for standing on the floor. The capsule stops 2 mm short of the can's bottom, so a
+  standing can rests on the base alone (its corners on the can's rim, a square of 46.7 mm: as stable as a
+  can's rim on four contact points) and the capsule takes over only once the can is down on its side. A
+  cylinder (MJX's plane test gives it three rim points, a triangle half as wide) tipped under the
+  descending fingers: 110 / 128 expert episodes against 126.
+* the fingers against the walls: one capsule per finger around its finger box and pad (panda.TIP_GEOMS);
+  capsule-box is the cheaper test, and the pads' own boxes against the walls cost 3x the step. The pads
+  (the gripper's lowest part) against the floor, as on Lift's table.
 """
 
 from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from mujoco import mjx
 
 from envs.robomimic import osc, panda, task
@@ -26,7 +36,14 @@ BIN1_2 = (0.1, -0.25)
 BIN2_2 = (0.1, 0.28)
 BIN_SIZE_2 = (0.39, 0.49)
 CAN_RADIUS, CAN_HALF_HEIGHT = 0.033, 0.06
-RANGE_X, RANGE_Y = BIN_SIZE_2[0] / 2 - 0.05, BIN_SIZE_2[1] / 2 - 0.05
+CAN_HORIZONTAL_RADIUS = float(np.hypot(0.025, 0.025))  # robosuite's can.xml horizontal_radius_site
+RANGE_X = BIN_SIZE_2[0] / 2 - 0.05 - CAN_HORIZONTAL_RADIUS
+RANGE_Y = BIN_SIZE_2[1] / 2 - 0.05 - CAN_HORIZONTAL_RADIUS
+BASE_HALF = CAN_RADIUS / np.sqrt(2)  # the base box's corners on the can's rim
+BASE_HALF_THICK = 0.004
+SIDE_GAP = 0.002  # the side capsule ends this far above the can's bottom
+WALL_HALF_THICK, WALL_HALF_HEIGHT = 0.01, 0.05
+WALLS = tuple(f"{b}_wall{i}" for b in ("bin1", "bin2") for i in range(4))
 TARGET_LO_3 = (BIN2_2[0], BIN2_2[1], FLOOR)
 TARGET_HI_3 = (BIN2_2[0] + BIN_SIZE_2[0] / 2, BIN2_2[1] + BIN_SIZE_2[1] / 2, FLOOR + 0.1)
 TARGET_CENTRE_2 = (BIN2_2[0] + BIN_SIZE_2[0] / 4, BIN2_2[1] + BIN_SIZE_2[1] / 4)
@@ -34,7 +51,7 @@ CAN_QPOS = slice(panda.NQ_ROBOT, panda.NQ_ROBOT + 7)
 
 
 def _bin_walls(name, cx, cy):
-  hx, hy, h, t = BIN_SIZE_2[0] / 2, BIN_SIZE_2[1] / 2, 0.05, 0.01
+  hx, hy, h, t = BIN_SIZE_2[0] / 2, BIN_SIZE_2[1] / 2, WALL_HALF_HEIGHT, WALL_HALF_THICK
   walls = [(cx - hx, cy, t, hy), (cx + hx, cy, t, hy), (cx, cy - hy, hx, t), (cx, cy + hy, hx, t)]
   return "\n".join(f'<geom name="{name}_wall{i}" type="box" size="{sx} {sy} {h}" pos="{x} {y} {FLOOR + h}" '
                    f'rgba="0.5 0.4 0.3 1"/>' for i, (x, y, sx, sy) in enumerate(walls))
@@ -51,10 +68,12 @@ class Can(task.ArmTask):
   PAD_FRICTION = "1 1 0.005 0.0001 0.0001"
   SOLREF = "0.01 1"
   SOLIMP = None
-  WALL_GRIPPER_GEOMS = ("left_finger", "right_finger", "left_pad", "right_pad")
+  FINGER_TIPS = True
 
   def objects_xml(self) -> str:
-    cyl = CAN_HALF_HEIGHT - CAN_RADIUS
+    # side capsule from the can's top (+0.06) down to SIDE_GAP above its bottom
+    side_half = (2 * CAN_HALF_HEIGHT - SIDE_GAP) / 2
+    side_z = SIDE_GAP / 2
     return f"""
     <geom name="floor" type="plane" size="1 1 0.01" pos="0 0 {FLOOR}" rgba="0.8 0.7 0.6 1"/>
     {_bin_walls("bin1", *BIN1_2)}
@@ -62,15 +81,15 @@ class Can(task.ArmTask):
     <body name="can" pos="{BIN1_2[0]} {BIN1_2[1]} {FLOOR + CAN_HALF_HEIGHT}">
       <freejoint name="can"/>
       <inertial pos="0 0 0" mass="0.1" diaginertia="1.2e-4 1.2e-4 5.4e-5"/>
-      <geom name="can" type="capsule" size="{CAN_RADIUS} {cyl}" rgba="0.8 0.1 0.1 1"/>
-      <geom name="can_floor" type="cylinder" size="{CAN_RADIUS} {CAN_HALF_HEIGHT}" rgba="0.8 0.1 0.1 0.3"/>
+      <geom name="can" type="capsule" size="{CAN_RADIUS} {side_half - CAN_RADIUS}" pos="0 0 {side_z}"
+          rgba="0.8 0.1 0.1 1"/>
+      <geom name="can_base" type="box" size="{BASE_HALF} {BASE_HALF} {BASE_HALF_THICK}"
+          pos="0 0 {-CAN_HALF_HEIGHT + BASE_HALF_THICK}"/>
     </body>"""
 
   def pairs_xml(self) -> str:
-    walls = [f"{b}_wall{i}" for b in ("bin1", "bin2") for i in range(4)]
-    return "\n".join([panda.pair("can_floor", "floor")]
-                     + [panda.pair("can", w) for w in walls]
-                     + [panda.pair(g, w) for g in self.WALL_GRIPPER_GEOMS for w in walls]
+    return "\n".join([panda.pair(g, "floor") for g in ("can_base", "can", *panda.PAD_GEOMS)]
+                     + [panda.pair(g, w) for g in ("can", *panda.TIP_GEOMS) for w in WALLS]
                      + [panda.gripper_pairs("can", pad_friction=self.PAD_FRICTION, solref=self.SOLREF,
                                             solimp=self.SOLIMP)])
 

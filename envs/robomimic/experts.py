@@ -104,8 +104,11 @@ def can_init(key):
   u = lambda k, lo, hi, shape=(): jax.random.uniform(k, shape, minval=lo, maxval=hi)
   return {
     "phase": jnp.zeros((), jnp.int32), "timer": jnp.zeros((), jnp.int32),
+    # hover: the open pads (their bottom 8 mm below the eef) pass over the can's top (+6 cm) by 1-5 cm on the
+    # way there. From a hover of 4-7 cm the leading finger swept into the can's top and knocked it over (14 of
+    # 128 episodes, once the can no longer sank through the floor; it had been grasped from under it).
     # grasp on the upper part of the can's straight side: below ~+0.9 cm the hand's body meets its top
-    "hover": u(ks[0], 0.04, 0.10), "gain": u(ks[1], 0.6, 1.4), "depth": u(ks[2], 0.010, 0.018),
+    "hover": u(ks[0], 0.08, 0.12), "gain": u(ks[1], 0.6, 1.4), "depth": u(ks[2], 0.010, 0.018),
     "squeeze": jax.random.randint(ks[3], (), 6, 12), "yaw": u(ks[4], -0.6, 0.6),
     "noise": u(ks[5], 0.0, 0.15), "carry_z": u(ks[6], CARRY_Z - 0.02, CARRY_Z + 0.04),
     "drop_xy": u(ks[7], -0.015, 0.015, (2,)), "grasp_pos": jnp.zeros(3),

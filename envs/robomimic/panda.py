@@ -80,7 +80,7 @@ _ARM = """
                     <geom name="left_finger" class="col" type="box" size="0.0085 0.006 0.018"
                         pos="0 0.0135 0.018"/>
                     <geom name="left_pad" class="col" type="box" size="0.0085 0.004 0.0085"
-                        pos="0 0.0055 0.0445"/>
+                        pos="0 0.0055 0.0445"/>{left_tip}
                   </body>
                   <body name="right_finger" pos="0 0 0.0584">
                     <inertial mass="0.015" pos="0 0 0" diaginertia="2.375e-6 2.375e-6 7.5e-7"/>
@@ -88,7 +88,7 @@ _ARM = """
                     <geom name="right_finger" class="col" type="box" size="0.0085 0.006 0.018"
                         pos="0 -0.0135 0.018"/>
                     <geom name="right_pad" class="col" type="box" size="0.0085 0.004 0.0085"
-                        pos="0 -0.0055 0.0445"/>
+                        pos="0 -0.0055 0.0445"/>{right_tip}
                   </body>
                 </body>
               </body>
@@ -134,13 +134,22 @@ _TEMPLATE = """<mujoco model="{name}">
 
 GRIPPER_GEOMS = ("hand", "left_finger", "right_finger", "left_pad", "right_pad")
 PAD_GEOMS = ("left_pad", "right_pad")
+TIP_GEOMS = ("left_tip", "right_tip")
+# One capsule per finger enclosing its finger box and pad (outer face y = 0.0195, bottom z = 0.053 in the
+# finger's frame, as the boxes'), for contacts with large static boxes such as bin walls: MJX's capsule-box
+# test costs about half its box-box test, and a wall needs no more than the finger's outline.
+_TIP = ('\n                    <geom name="{side}_tip" class="col" type="capsule" size="0.0085" '
+        'fromto="0 {y} 0.0085 0 {y} 0.0445"/>')
 
 
 def scene_xml(name: str, objects_xml: str, pairs_xml: str, timestep: float, iterations: int,
-              ls_iterations: int, base_pos_3=BASE_POS_3) -> str:
+              ls_iterations: int, base_pos_3=BASE_POS_3, finger_tips: bool = False) -> str:
   """A whole scene: the arm at robosuite's base pose, then the task's bodies (after the robot, so the
-  robot's qpos/dofs come first) and contact pairs."""
-  arm = _ARM.format(base=" ".join(f"{v:g}" for v in base_pos_3), tcp=TCP_OFFSET, finger=FINGER_RANGE)
+  robot's qpos/dofs come first) and contact pairs. finger_tips: add the TIP_GEOMS (they collide only in
+  the pairs a task lists)."""
+  tips = {f"{side}_tip": _TIP.format(side=side, y=y) if finger_tips else ""
+          for side, y in (("left", 0.011), ("right", -0.011))}
+  arm = _ARM.format(base=" ".join(f"{v:g}" for v in base_pos_3), tcp=TCP_OFFSET, finger=FINGER_RANGE, **tips)
   return _TEMPLATE.format(name=name, timestep=timestep, iterations=iterations, ls_iterations=ls_iterations,
                           arm=arm, objects=objects_xml, pairs=pairs_xml, actuators=_ACTUATORS)
 

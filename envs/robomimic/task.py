@@ -48,6 +48,7 @@ class ArmTask:
   BASE_POS_3 = panda.BASE_POS_3
   OBJECT_DIM = 0
   INIT_DIM = 0  # object parameters in the initial-state vector
+  FINGER_TIPS = False  # add panda.TIP_GEOMS (finger outline capsules) for the task's pairs
 
   def __init__(self, max_steps: int = 400, n_substeps: int = 10, solver_iterations: int = 6,
                ls_iterations: int = 6):
@@ -71,7 +72,7 @@ class ArmTask:
 
   def load_mj_model(self, solver_iterations: int = 6, ls_iterations: int = 6) -> mujoco.MjModel:
     xml = panda.scene_xml(self.NAME, self.objects_xml(), self.pairs_xml(), CONTROL_DT / self.n_substeps,
-                          solver_iterations, ls_iterations, self.BASE_POS_3)
+                          solver_iterations, ls_iterations, self.BASE_POS_3, self.FINGER_TIPS)
     return mujoco.MjModel.from_xml_string(xml)
 
   # -- reset ---------------------------------------------------------------------------------------

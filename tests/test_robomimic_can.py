@@ -1,6 +1,7 @@
 """Can (PickPlaceCan) on MJX: robosuite's success region, the can standing in its bin, robomimic's 14-D
-object observation (pose in the eef frame), MJX-vs-CPU parity through a grasp (one compiled scan), and
-can:smoke training and evaluating in the MJX env."""
+object observation (pose in the eef frame), MJX-vs-CPU parity through a grasp (one compiled scan), the can
+and the fingers against the bin floor and walls (one compiled call, with CPU parity), and can:smoke
+training and evaluating in the MJX env."""
 
 import jax
 import jax.numpy as jnp
@@ -116,7 +117,6 @@ _WALL_X = can.BIN1_2[0] - can.BIN_SIZE_2[0] / 2 + can.WALL_HALF_THICK  # bin1's 
 _WALL_Y = can.BIN1_2[1] + can.BIN_SIZE_2[1] / 2 - can.WALL_HALF_THICK  # bin1's +y wall (towards bin2)
 _UP_Z, _LYING_Z = can.FLOOR + can.CAN_HALF_HEIGHT, can.FLOOR + can.CAN_RADIUS
 _AT_X, _AT_Y = _WALL_X + can.CAN_RADIUS, _WALL_Y - can.CAN_RADIUS  # can centre touching the wall
-_FINGER_OUT = panda.FINGER_RANGE + 0.0195  # open finger's outer face from the eef, along the finger axis
 # name: (can qpos: pos, quat wxyz; can qvel: linear, angular; gripper driven into bin1's +y wall)
 _FREE = {
   "upright_drop": ([0.1, -0.25, _UP_Z + 0.05, 1, 0, 0, 0], [0] * 6, False),
@@ -133,27 +133,28 @@ def free_runs(env):
   """Every case of _FREE from the arm's start pose in one compiled call (30 steps, 1.5 s): the can set
   free in bin1, the arm holding still; or the open gripper lowered until its fingertips are 5 cm above
   the floor (10 steps), then driven at full speed toward bin1's +y wall.
-  -> {name: (start state, actions (T, 7), qpos (T, nq), eef pos (T, 3))}."""
+  -> {name: (start state, actions (T, 7), qpos (T, nq), finger tip capsules' centres (T, 2, 3))}."""
   q_Cx7, v_Cx6, push_C = (jnp.array([c[i] for c in _FREE.values()], jnp.float32) for i in range(3))
+  tips = jnp.array([env.mj_model.geom(g).id for g in panda.TIP_GEOMS])
 
   def run(q_7, v_6, push):
     start = env.reset_to(jnp.zeros(10))
-    data = start.data.replace(qpos=start.data.qpos.at[can.CAN_QPOS].set(q_7),
-                              qvel=start.data.qvel.at[panda.NV_ROBOT:].set(v_6))
-    start = start.replace(data=mjx.forward(env.mjx_model, data))
+    # (each substep starts with fresh kinematics, so the moved can needs no forward pass here)
+    start = start.replace(data=start.data.replace(qpos=start.data.qpos.at[can.CAN_QPOS].set(q_7),
+                                                  qvel=start.data.qvel.at[panda.NV_ROBOT:].set(v_6)))
 
     def body(state, t):
       dz = (can.FLOOR + 0.058 - state.obs["robot0_eef_pos"][2]) / osc.POS_SCALE
       a_7 = jnp.array([0.0, jnp.where(t >= _DESCEND_STEPS, 1.0, 0.0), jnp.clip(dz, -1, 1), 0, 0, 0, -1.0])
       a_7 = jnp.where(push > 0, a_7, jnp.zeros(7))
       state = env.step(state, a_7)
-      return state, (a_7, state.data.qpos, state.obs["robot0_eef_pos"])
+      return state, (a_7, state.data.qpos, state.data.geom_xpos[tips])
 
     return start, jax.lax.scan(body, start, jnp.arange(_FREE_STEPS))[1]
 
-  start, (act, qpos, eef) = jax.device_get(
+  start, (act, qpos, tip) = jax.device_get(
     jax.jit(jax.vmap(run), compiler_options=env.compiler_options)(q_Cx7, v_Cx6, push_C))
-  return {name: (jax.tree.map(lambda x, i=i: x[i], start), act[i], qpos[i], eef[i])
+  return {name: (jax.tree.map(lambda x, i=i: x[i], start), act[i], qpos[i], tip[i])
           for i, name in enumerate(_FREE)}
 
 
@@ -167,22 +168,24 @@ def test_a_dropped_can_comes_to_rest_on_the_bin_floor(free_runs):
 
 
 def test_a_can_pushed_into_a_wall_stops_at_it(free_runs):
-  """Sent at 1 m/s toward bin1's -x wall (standing) and +y wall (on its side, rolling), the can stops with
-  its side at the wall's inner face: it never crosses it."""
+  """Sent at 1 m/s toward bin1's -x wall (standing) and +y wall (on its side, rolling), the can reaches the
+  wall's inner face and goes no further than contact softness lets it (< 5 mm into a 2 cm wall); it ends
+  inside the bin. Without the can-wall pairs it went on through the wall."""
   x_T = free_runs["upright_into_x_wall"][2][:, can.CAN_QPOS][:, 0]
-  assert _AT_X - 3e-3 < x_T.min() < _AT_X + 3e-3, x_T.min() - _AT_X  # reached the wall, did not cross
+  assert _AT_X - 5e-3 < x_T.min() < _AT_X + 1e-3 and x_T[-1] > _AT_X - 1e-3, (x_T.min() - _AT_X, x_T[-1])
   y_T = free_runs["lying_into_y_wall"][2][:, can.CAN_QPOS][:, 1]
-  assert _AT_Y - 3e-3 < y_T.max() < _AT_Y + 3e-3, y_T.max() - _AT_Y
+  assert _AT_Y - 1e-3 < y_T.max() < _AT_Y + 5e-3 and y_T[-1] < _AT_Y + 1e-3, (y_T.max() - _AT_Y, y_T[-1])
 
 
 def test_the_fingers_are_stopped_by_a_wall(free_runs):
-  """The open gripper driven sideways into bin1's +y wall below its top: the finger's outer face stops at
-  the wall (the eef at most 3 mm past where they touch), not through it into bin2."""
-  _, _, _, eef_Tx3 = free_runs["gripper_into_y_wall"]
-  assert eef_Tx3[_DESCEND_STEPS:, 2].max() < can.FLOOR + 2 * can.WALL_HALF_HEIGHT  # below the wall's top
-  touch_y = _WALL_Y - _FINGER_OUT
-  y_T = eef_Tx3[:, 1]
-  assert touch_y - 0.01 < y_T[-1] and y_T.max() < touch_y + 3e-3, y_T.max() - touch_y
+  """The open gripper driven sideways at full speed into bin1's +y wall, fingertips below its top: the
+  leading finger reaches the wall's inner face and stops there (its servo gives way, so the finger is
+  pushed shut, as a real one would be), never into the wall or through it into bin2."""
+  _, _, _, tip_Tx2x3 = free_runs["gripper_into_y_wall"]
+  bottom_T = tip_Tx2x3[:, :, 2].min(1) - (0.0445 - 0.0085) / 2 - 0.0085  # capsule's lowest point
+  assert bottom_T[_DESCEND_STEPS:].max() < can.FLOOR + 2 * can.WALL_HALF_HEIGHT - 0.03  # well below the top
+  face_T = tip_Tx2x3[:, :, 1].max(1) + 0.0085  # the leading finger's outer face
+  assert _WALL_Y - 3e-3 < face_T.max() < _WALL_Y + 3e-3, face_T.max() - _WALL_Y
 
 
 def test_mjx_matches_cpu_mujoco_on_the_floor_and_at_the_wall(env, free_runs):

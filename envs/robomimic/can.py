@@ -13,10 +13,11 @@ object obs (14): Can_pos (3), Can_quat (4, xyzw), Can_to_robot0_eef_pos (3), Can
 Collision (explicit pairs, all of them tests MJX has for these types; it has none for box-cylinder):
 * the can: a capsule (radius 0.033) for its side, against the gripper, the eight bin walls and the floor,
   and a thin box base for standing on the floor. The capsule stops 2 mm short of the can's bottom, so a
-  standing can rests on the base alone (its corners on the can's rim, a square of 46.7 mm: as stable as a
-  can's rim on four contact points) and the capsule takes over only once the can is down on its side. A
-  cylinder (MJX's plane test gives it three rim points, a triangle half as wide) tipped under the
-  descending fingers: 110 / 128 expert episodes against 126.
+  standing can rests on the base alone (its corners on the can's rim: a 46.7 mm square, the support of a
+  can's rim on four contact points) and the capsule takes the floor only once the can tips past ~70 deg,
+  so a can on its side lies on it (before, only the base touched the floor and a fallen can sank through
+  it). Not a cylinder: MJX's plane-cylinder test puts three points on the rim, a triangle whose inner
+  radius is half the can's.
 * the fingers against the walls: one capsule per finger around its finger box and pad (panda.TIP_GEOMS);
   capsule-box is the cheaper test, and the pads' own boxes against the walls cost 3x the step. The pads
   (the gripper's lowest part) against the floor, as on Lift's table.

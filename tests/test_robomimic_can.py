@@ -190,10 +190,11 @@ def test_the_fingers_are_stopped_by_a_wall(free_runs):
 
 def test_mjx_matches_cpu_mujoco_on_the_floor_and_at_the_wall(env, free_runs):
   """The drops and the gripper against the wall replayed on CPU MuJoCo (float64, its C collision) with the
-  same controller: same resting heights and the same stop at the wall."""
+  same controller: same resting heights and the same stop at the wall (the grasp parity's tolerances;
+  measured: arm <= 7.5e-7 rad, fingers <= 3.7e-7 m, can <= 2.5e-5 m, the largest at the upright impact)."""
   for name in ("upright_drop", "lying_drop", "gripper_into_y_wall"):
     start, act_Tx7, qpos_TxQ, _ = free_runs[name]
-    cpu_TxQ = env.cpu_replay(start, act_Tx7)
-    err = np.abs(cpu_TxQ - qpos_TxQ)
-    assert err[:, :7].max() < 2e-3, (name, err[:, :7].max())                           # arm, rad
-    assert err[-10:, can.CAN_QPOS][:, 2].max() < 5e-4, (name, err[:, can.CAN_QPOS][:, 2].max())  # can z, m
+    err = np.abs(env.cpu_replay(start, act_Tx7) - qpos_TxQ)
+    assert err[:, :7].max() < 2e-4, (name, err[:, :7].max())                             # arm joints, rad
+    assert err[:, 7:9].max() < 2e-5, (name, err[:, 7:9].max())                           # fingers, m
+    assert err[:, can.CAN_QPOS][:, :3].max() < 2e-4, (name, err[:, can.CAN_QPOS][:, :3].max())  # can, m

@@ -19,8 +19,8 @@ Collision (explicit pairs, all of them tests MJX has for these types; it has non
   it). Not a cylinder: MJX's plane-cylinder test puts three points on the rim, a triangle whose inner
   radius is half the can's.
 * the fingers against the walls: one capsule per finger around its finger box and pad (panda.TIP_GEOMS);
-  capsule-box is the cheaper test, and the pads' own boxes against the walls cost 3x the step. The pads
-  (the gripper's lowest part) against the floor, as on Lift's table.
+  capsule-box is the cheaper test (the finger and pad boxes against the walls made the step 2.4x slower
+  than these). The pads (the gripper's lowest part) against the floor, as on Lift's table.
 """
 
 from __future__ import annotations

@@ -312,10 +312,16 @@ def finish(tr: Trainer, state: TrainState, workdir: pathlib.Path, evaluator, log
                    protocol_score=evaluator.protocol_score(), best_k=cfg.eval.best_k,
                    eval_history=evaluator.history)
     if cfg.eval.record_episodes and sharding.is_main_process():
-      render = getattr(evaluator.env, "render_state", None)  # an env without one gets the MCAP alone
-      if render is not None:
-        record.write_videos(trace, workdir / "videos", lambda s: render(s, 256))
-      record.write_mcap(trace, workdir / "episodes.mcap")
+      env = evaluator.env
+      hz = float(getattr(env, "control_hz", 10.0))  # PushT's 10 Hz unless the env says otherwise
+      render = getattr(env, "render_state", None)  # an env without one (or without EGL) gets the MCAP alone
+      record.write_mcap(trace, workdir / "episodes.mcap", control_hz=hz)
+      if render is not None and getattr(env, "renders", True):
+        try:
+          record.write_videos(trace, workdir / "videos", lambda s: render(s, 256), fps=round(hz))
+        except Exception as e:  # noqa: BLE001 (a renderer's failure must not cost the run its report)
+          print(f"warning: no videos ({type(e).__name__}: {e}); episodes.mcap has the episodes",
+                file=sys.stderr)
     if progress:
       ms = final["max_reward"]
       print(f"final evaluation, {episodes} episodes: score {ms['mean']:.3f} "

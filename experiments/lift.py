@@ -51,7 +51,6 @@ def robomimic_config(task: str, variant: str) -> ml_collections.ConfigDict:
   cfg.eval.env = task
   cfg.eval.num_envs = 1000
   cfg.eval.max_steps = 400
-  cfg.eval.record_episodes = 0  # no renderer for the arm tasks yet
   if variant == "smoke":
     _base.smoke(cfg, num_steps=10)
     cfg.eval.num_envs = 2

@@ -3,10 +3,12 @@ HDF5 read back by the Robomimic reader, and the lift:smoke experiment end to end
 
 import json
 
+import cv2
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from mcap.reader import make_reader
 
 from ejax import config, train
 from ejax.data import generate, robomimic_hdf5
@@ -127,13 +129,23 @@ def test_generate_cli_rejects_unknown_task(tmp_path, capsys):
 
 def test_lift_smoke_config_trains_and_evaluates_in_the_mjx_env(tmp_path, write_robomimic_demos):
   data = write_robomimic_demos(tmp_path / "lift.hdf5", object_dim=10, seed=1)
-  cfg = config.apply_overrides(config.load("lift:smoke"), [f"data.path={data}"])
+  cfg = config.apply_overrides(config.load("lift:smoke"), [f"data.path={data}", "eval.record_episodes=1"])
   _, state = train.train(cfg, tmp_path / "run", progress=False)
   report = json.loads((tmp_path / "run" / "report.json").read_text())
   final = report["final_eval"]
   assert final["episodes"] == 2 and final["nonfinite"] == 0
   assert final["mean_length"] == 8  # nothing lifted by a random policy in 8 steps: ran to the limit
   assert int(state.step) == 10
+  # the recorded episode: qpos and the 7-D action per 20 Hz step in the MCAP, the scene drawn in the video
+  with open(tmp_path / "run" / "episodes.mcap", "rb") as f:
+    msgs = [(m.log_time, json.loads(m.data)) for _, _, m in make_reader(f).iter_messages()]
+  assert [m["step"] for _, m in msgs] == list(range(8)) and msgs[1][0] - msgs[0][0] == 50_000_000
+  assert len(msgs[0][1]["state"]) == lift.Lift().mj_model.nq and len(msgs[0][1]["action"]) == 7
+  if registry.make("lift").renders:  # an offscreen EGL context (GPU, or Mesa's software one)
+    video = cv2.VideoCapture(str(tmp_path / "run" / "videos" / "episode_0.mp4"))
+    ok, frame = video.read()
+    assert int(video.get(cv2.CAP_PROP_FRAME_COUNT)) == 9 and ok and frame.shape == (256, 256, 3)
+    assert frame.std() > 10  # a scene, not a blank frame
 
 
 def test_missing_lift_data_says_how_to_generate_it(tmp_path, capsys):

@@ -23,7 +23,7 @@ import mujoco
 import numpy as np
 from mujoco import mjx
 
-from envs import base
+from envs import base, mjrender
 from envs.robomimic import osc, panda
 
 CONTROL_DT = 0.05  # 20 Hz
@@ -48,6 +48,8 @@ class ArmTask:
   BASE_POS_3 = panda.BASE_POS_3
   OBJECT_DIM = 0
   INIT_DIM = 0  # object parameters in the initial-state vector
+  # the videos' view: the workspace from the front left, above the table (world z of the table top ~0.8 m)
+  CAMERA = mjrender.Camera(lookat=(0.0, 0.0, 0.95), distance=1.7, azimuth=135.0, elevation=-30.0)
   FINGER_TIPS = False  # add panda.TIP_GEOMS (finger outline capsules) for the task's pairs
 
   def __init__(self, max_steps: int = 400, n_substeps: int = 10, solver_iterations: int = 6,
@@ -107,6 +109,25 @@ class ArmTask:
             "null_qpos": qpos[panda.ARM]}
     return base.State(data=data, obs=self._observe(data), reward=zero, done=jnp.zeros((), bool),
                       metrics=metrics, info=info)
+
+  # -- recordings ----------------------------------------------------------------------------------
+  control_hz = 1.0 / CONTROL_DT
+
+  def record_state(self, state: base.State) -> jax.Array:
+    """What an evaluation trace keeps per step (MCAP ``state``, what ``render_state`` draws): qpos."""
+    return state.data.qpos
+
+  @property
+  def renders(self) -> bool:
+    """Whether ``render_state`` can draw here (an offscreen EGL context; ``envs.mjrender``)."""
+    return mjrender.available()
+
+  def render_state(self, qpos, size: int = 256) -> np.ndarray:
+    """A video frame (size, size, 3) uint8 of the scene at a recorded ``qpos`` (host side, EGL)."""
+    renderers = self.__dict__.setdefault("_renderers", {})
+    if size not in renderers:
+      renderers[size] = mjrender.Renderer(self.load_mj_model(), size, self.CAMERA)
+    return renderers[size](qpos)
 
   # -- physics -------------------------------------------------------------------------------------
   def eef_pose(self, data: mjx.Data):

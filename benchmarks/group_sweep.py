@@ -89,13 +89,15 @@ def main(argv=None) -> int:
   results, _, timing = sweep.evaluate_groups(trained, args.episodes, jax.random.key(0))
   rows = sweep.table(trained, results)
   by_name = {g.name: g for g in trained}
+  overrides_by_name = {n: " ".join(base + o) for n, o, _ in groups}
+  # per group: the mean final training loss of each variant's seeds, keyed as sweep.table's rows are
+  final_loss = {(g.name, scal): float(np.mean([loss for _, loss in members]))
+                for g in trained for scal, members in sweep.by_variant(g, g.loss_CxK[-1]).items()}
   for r in rows:
     g = by_name[r["group"]]
-    members = [k for k, v in enumerate(g.variants) if all(v[q] == r[q] for q in v if q != "seed")]
-    overrides = " ".join(base + dict((n, o) for n, o, _ in groups)[g.name])
-    r.update(overrides=overrides, steps=g.trainer.total_steps, train_s=g.seconds["train_s"],
-             batch_size=g.cfg.train.batch_size,
-             final_loss=float(np.mean(g.loss_CxK[-1][members])))
+    scal = tuple((q, r[q]) for q in g.variants[0] if q != "seed")
+    r.update(overrides=overrides_by_name[g.name], steps=g.trainer.total_steps, train_s=g.seconds["train_s"],
+             batch_size=g.cfg.train.batch_size, final_loss=final_loss[(g.name, scal)])
     r["label"] = r["group"] + "".join(f" {k.split('.')[1]}={r[k]:g}" for k in sweep.SCALARS if k in r)
   print(sweep.format_table(rows, metric="max_reward", label="label"))
   print(sweep.format_table(rows, metric="success", label="label"))

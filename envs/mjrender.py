@@ -51,8 +51,8 @@ def available() -> bool:
 
 
 class Renderer:
-  """``renderer(qpos) -> (size, size, 3) uint8`` of ``mj_model`` posed at ``qpos`` (a copy of the model
-  and its own MjData: the caller's stay untouched)."""
+  """``renderer(qpos) -> (size, size, 3) uint8`` of ``mj_model`` posed at ``qpos``, in the renderer's own
+  MjData (the caller's stays untouched; the model's offscreen buffer is enlarged if ``size`` needs it)."""
 
   def __init__(self, mj_model: mujoco.MjModel, size: int = 256, camera: Camera = Camera()):
     self.model = mj_model

@@ -127,7 +127,7 @@ def test_generate_cli_rejects_unknown_task(tmp_path, capsys):
   assert "known: [" in (err := capsys.readouterr().err) and "'lift'" in err
 
 
-def test_lift_smoke_config_trains_and_evaluates_in_the_mjx_env(tmp_path, write_robomimic_demos):
+def test_lift_smoke_config_trains_and_evaluates_in_the_mjx_env(tmp_path, write_robomimic_demos, env):
   data = write_robomimic_demos(tmp_path / "lift.hdf5", object_dim=10, seed=1)
   cfg = config.apply_overrides(config.load("lift:smoke"), [f"data.path={data}", "eval.record_episodes=1"])
   _, state = train.train(cfg, tmp_path / "run", progress=False)
@@ -140,8 +140,8 @@ def test_lift_smoke_config_trains_and_evaluates_in_the_mjx_env(tmp_path, write_r
   with open(tmp_path / "run" / "episodes.mcap", "rb") as f:
     msgs = [(m.log_time, json.loads(m.data)) for _, _, m in make_reader(f).iter_messages()]
   assert [m["step"] for _, m in msgs] == list(range(8)) and msgs[1][0] - msgs[0][0] == 50_000_000
-  assert len(msgs[0][1]["state"]) == lift.Lift().mj_model.nq and len(msgs[0][1]["action"]) == 7
-  if registry.make("lift").renders:  # an offscreen EGL context (GPU, or Mesa's software one)
+  assert len(msgs[0][1]["state"]) == env.mj_model.nq and len(msgs[0][1]["action"]) == 7
+  if env.renders:  # an offscreen EGL context (GPU, or Mesa's software one)
     video = cv2.VideoCapture(str(tmp_path / "run" / "videos" / "episode_0.mp4"))
     ok, frame = video.read()
     assert int(video.get(cv2.CAP_PROP_FRAME_COUNT)) == 9 and ok and frame.shape == (256, 256, 3)

@@ -126,7 +126,7 @@ class ArmTask:
     """A video frame (size, size, 3) uint8 of the scene at a recorded ``qpos`` (host side, EGL)."""
     renderers = self.__dict__.setdefault("_renderers", {})
     if size not in renderers:
-      renderers[size] = mjrender.Renderer(self.load_mj_model(), size, self.CAMERA)
+      renderers[size] = mjrender.Renderer(self.mj_model, size, self.CAMERA)
     return renderers[size](qpos)
 
   # -- physics -------------------------------------------------------------------------------------

@@ -25,14 +25,16 @@ def sampler_of(model_cfg: dict) -> str:
   return f"{model_cfg.get('inference', 'ddim')}-{model_cfg.get('inference_steps', 10)}"
 
 
-def row_for(run_dir: pathlib.Path, latency_rows: list[dict]) -> dict:
+def row_for(run_dir: pathlib.Path, latency_rows: list[dict], variant: str = "actor") -> dict:
   report = json.loads((run_dir / "report.json").read_text())
   model = json.loads((run_dir / "config.json").read_text())["model"]
   want = (model["head"], sampler_of(model), model["compute_dtype"])
-  match = [r for r in latency_rows if (r["head"], r["sampler"], r["compute_dtype"]) == want]
+  key = lambda r: (r["head"], r["sampler"], r["compute_dtype"], r.get("variant", "jit"))  # noqa: E731
+  match = [r for r in latency_rows if key(r) == (*want, variant)]
   if not match:
-    have = sorted({(r["head"], r["sampler"], r["compute_dtype"]) for r in latency_rows})
-    raise SystemExit(f"{run_dir}: no latency row for head/sampler/dtype {want}; the record has {have}")
+    have = sorted({key(r) for r in latency_rows})
+    raise SystemExit(f"{run_dir}: no latency row for head/sampler/dtype/variant {(*want, variant)}; "
+                     f"the record has {have}")
   final = report["final_eval"]
   return {"run": str(run_dir), "head": want[0], "sampler": want[1], "compute_dtype": want[2],
           "params": report["params"], "episodes": final["episodes"], "score": final["score"],
@@ -83,9 +85,10 @@ def main(argv=None) -> int:
   p.add_argument("--latency", required=True, help="JSON written by benchmarks/latency.py")
   p.add_argument("--run", action="append", required=True, help="a training run directory (repeat)")
   p.add_argument("--out", default="benchmarks/results/heads")
+  p.add_argument("--variant", default="actor", help="which latency rows (benchmarks/latency.py --variants)")
   args = p.parse_args(argv)
   latency = json.loads(pathlib.Path(args.latency).read_text())
-  rows = [row_for(pathlib.Path(r), latency["rows"]) for r in args.run]
+  rows = [row_for(pathlib.Path(r), latency["rows"], args.variant) for r in args.run]
   out = pathlib.Path(args.out)
   out.parent.mkdir(parents=True, exist_ok=True)
   out.with_suffix(".md").write_text(table(rows, latency))

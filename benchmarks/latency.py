@@ -15,14 +15,16 @@ busy fraction (at batch 1 a low one means the call waits on launches, not on ari
 from __future__ import annotations
 
 import argparse
+import os
 import pathlib
 import sys
 import time
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
-from ejax import config, evaluate, policy, profiling, report
+from ejax import config, evaluate, policy, profiling, report, serve
 from ejax.model import policy_net
 
 # the diffusion head's rows: DP's PushT sampler and the fast one
@@ -30,35 +32,75 @@ DIFFUSION_SAMPLERS = (["model.inference=ddpm", "model.inference_steps=100"],
                       ["model.inference=ddim", "model.inference_steps=10"])
 
 
-def measure(cfg, calls: int, profile_dir: pathlib.Path | None = None) -> dict:
-  """One row: the network's call on a normalised batch-1 history (frames too for an image policy)."""
-  pol, params = policy.untrained(cfg, evaluate.make_env(cfg), jax.random.key(0))
+VARIANTS = ("jit", "actor", "actor_flat", "host")
+
+
+def timed(fn, args_list, warmup: int = 50) -> np.ndarray:
+  """Seconds per call of ``fn(*args)``, each call blocked on, after ``warmup`` calls."""
+  for args in args_list[:warmup]:
+    jax.block_until_ready(fn(*args))
+  times = np.empty(len(args_list))
+  for i, args in enumerate(args_list):
+    t0 = time.perf_counter()
+    jax.block_until_ready(fn(*args))
+    times[i] = time.perf_counter() - t0
+  return times
+
+
+def measure(cfg, calls: int, variant: str = "jit", profile_dir: pathlib.Path | None = None) -> dict:
+  """One row: a batch-1 history (frames too for an image policy) -> one 16-action chunk.
+
+  ``jit``: the network's jitted sampler on a normalised history, fp32 params, a fresh key per call (keys
+  split beforehand, outside the timing). ``actor`` / ``actor_flat``: ``ejax.serve.compile_actor`` (env
+  units in and out, params cast once to the compute dtype, key carried inside the call, AOT-compiled;
+  ``_flat``: params as one buffer). ``host``: ``actor`` with the history coming from host memory (numpy)
+  and the chunk copied back to it, as a robot's control loop sees a call."""
+  env = evaluate.make_env(cfg)
+  pol, params = policy.untrained(cfg, env, jax.random.key(0))
   net, action_dim = pol.net, pol.net.action_dim
   obs_dim = int(pol.stats["obs"]["scale"].shape[0])
-  sample = jax.jit(policy_net.make_sampler(net, cfg.model.noise_dist), static_argnums=3)
   obs = jax.tree.map(lambda z: jax.random.uniform(jax.random.key(1), z.shape),
                      policy_net.example_obs(net, obs_dim))
-  keys = jax.random.split(jax.random.key(2), calls)
-  for i in range(50):
-    jax.block_until_ready(sample(params, obs, keys[i], 1))
-  times = np.empty(calls)
-  for i in range(calls):
-    t0 = time.perf_counter()
-    jax.block_until_ready(sample(params, obs, keys[i], 1))
-    times[i] = time.perf_counter() - t0
+  if variant == "jit":
+    sample = jax.jit(policy_net.make_sampler(net, cfg.model.noise_dist), static_argnums=3)
+    keys = list(jax.random.split(jax.random.key(2), calls))
+    fn, args_list = (lambda k: sample(params, obs, k, 1)), [(k,) for k in keys]
+  else:
+    if isinstance(obs, dict):  # the actor takes env units: uint8 frames at the env's resolution
+      obs = dict(obs, image=jnp.zeros((1, net.obs_horizon, *env.observation_shapes[pol.image_key]),
+                                       jnp.uint8))
+    actor = serve.compile_actor(pol, params, jax.random.key(2), obs, flat=variant == "actor_flat")
+    state = {"actor": actor}
+
+    def fn(o):
+      chunk, state["actor"] = state["actor"].act(o)
+      return chunk if variant != "host" else np.asarray(chunk)
+    o = jax.tree.map(np.asarray, obs) if variant == "host" else obs
+    args_list = [(o,)] * calls
+  times = timed(fn, args_list)
   sampler = "one-pass"
   if cfg.model.head == "diffusion":
     sampler = f"{cfg.model.inference}-{cfg.model.inference_steps}"
   prof = None
   if profile_dir is not None:
-    prof = profiling.profile(lambda: jax.block_until_ready(sample(params, obs, keys[0], 1)), 20,
-                             profile_dir / f"{cfg.model.head}-{sampler}-{cfg.model.compute_dtype}")
+    prof = profiling.profile(lambda: jax.block_until_ready(fn(*args_list[0])), 20,
+                             profile_dir / f"{cfg.model.head}-{sampler}-{cfg.model.compute_dtype}-{variant}")
     print(profiling.format_top(prof), flush=True)
-  return {"profile": prof, "head": cfg.model.head, "sampler": sampler,
-          "compute_dtype": cfg.model.compute_dtype,
+  return {"profile": prof, "head": cfg.model.head, "sampler": sampler, "variant": variant,
+          "compute_dtype": cfg.model.compute_dtype, "xla_flags": os.environ.get("XLA_FLAGS", ""),
           "params": policy_net.count_params(params), "calls": calls,
           "median_ms": float(np.median(times) * 1e3), "p99_ms": float(np.quantile(times, 0.99) * 1e3),
           "chunk": [cfg.data.horizon, action_dim], "executable_actions": cfg.data.n_action_steps}
+
+
+def floor(calls: int) -> dict:
+  """The launch floor: one jitted elementwise op on a (1, 2, 20) array, blocked on."""
+  x = jnp.ones((1, 2, 20))
+  fn = jax.jit(lambda z: z * 2.0)
+  times = timed(fn, [(x,)] * calls)
+  return {"head": "none", "sampler": "floor", "variant": "floor", "compute_dtype": "float32",
+          "xla_flags": os.environ.get("XLA_FLAGS", ""), "params": 0, "calls": calls,
+          "median_ms": float(np.median(times) * 1e3), "p99_ms": float(np.quantile(times, 0.99) * 1e3)}
 
 
 def main(argv=None) -> int:
@@ -68,19 +110,22 @@ def main(argv=None) -> int:
   p.add_argument("--heads", nargs="+", default=["energy", "mse"], choices=policy_net.HEADS)
   p.add_argument("--dtypes", nargs="+", default=["float32", "bfloat16"])
   p.add_argument("--calls", type=int, default=1000)
+  p.add_argument("--variants", nargs="+", default=["jit"], choices=VARIANTS)
   p.add_argument("--out", default="benchmarks/results/latency.json")
   p.add_argument("--profile", type=pathlib.Path, default=None, help="trace some calls into this directory")
   args = p.parse_args(argv)
-  rows = []
+  rows = [floor(args.calls)]
+  print(f"launch floor: median {rows[0]['median_ms']:.3f} ms", flush=True)
   for head in args.heads:
     for sampler in DIFFUSION_SAMPLERS if head == "diffusion" else ([],):
       for dtype in args.dtypes:
         cfg = config.apply_overrides(config.load(args.exp), args.overrides + [
             f"model.head={head}", f"model.compute_dtype={dtype}", *sampler])
-        rows.append(measure(cfg, args.calls, args.profile))
-        r = rows[-1]
-        print(f"{head:9s} {r['sampler']:9s} {dtype:9s} {r['params'] / 1e6:6.2f} M params: "
-              f"median {r['median_ms']:.3f} ms, p99 {r['p99_ms']:.3f} ms", flush=True)
+        for variant in args.variants:
+          rows.append(measure(cfg, args.calls, variant, args.profile))
+          r = rows[-1]
+          print(f"{head:9s} {r['sampler']:9s} {dtype:9s} {variant:10s} {r['params'] / 1e6:6.2f} M params: "
+                f"median {r['median_ms']:.3f} ms, p99 {r['p99_ms']:.3f} ms", flush=True)
   report.write_benchmark(args.out, rows, "benchmarks/latency.py", sys.argv[1:], batch=1)
   return 0
 

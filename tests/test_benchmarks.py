@@ -28,11 +28,23 @@ def test_latency_rows_per_head_and_sampler(tmp_path):
   out = tmp_path / "latency.json"
   assert script("latency").main(["--exp", "pusht:smoke", "--heads", "energy", "mse", "diffusion",
                                  "--dtypes", "float32", "--calls", "5", "--out", str(out)]) == 0
-  rows = record(out)["rows"]
-  assert [(r["head"], r["sampler"]) for r in rows] == [
-      ("energy", "one-pass"), ("mse", "one-pass"), ("diffusion", "ddpm-100"), ("diffusion", "ddim-10")]
+  floor, *rows = record(out)["rows"]
+  assert floor["variant"] == "floor" and 0 < floor["median_ms"] <= floor["p99_ms"]
+  assert [(r["head"], r["sampler"], r["variant"]) for r in rows] == [
+      ("energy", "one-pass", "jit"), ("mse", "one-pass", "jit"), ("diffusion", "ddpm-100", "jit"),
+      ("diffusion", "ddim-10", "jit")]
   assert all(r["params"] > 0 and 0 < r["median_ms"] <= r["p99_ms"] and r["calls"] == 5 for r in rows)
   assert rows[0]["chunk"] == [16, 2] and rows[0]["executable_actions"] == 8
+
+
+def test_latency_actor_variants(tmp_path):
+  out = tmp_path / "latency.json"
+  assert script("latency").main(["--exp", "pusht:smoke", "--heads", "energy", "--dtypes", "bfloat16",
+                                 "--variants", "actor", "actor_flat", "host", "--calls", "5",
+                                 "--out", str(out)]) == 0
+  rows = record(out)["rows"][1:]
+  assert [r["variant"] for r in rows] == ["actor", "actor_flat", "host"]
+  assert all(r["compute_dtype"] == "bfloat16" and r["median_ms"] > 0 for r in rows)
 
 
 def test_train_throughput(tmp_path, pusht_zarr):
@@ -115,9 +127,11 @@ def test_peer_paired_noise_is_per_episode(tmp_path):
 
 def test_heads_chart_joins_runs_with_their_latency_rows(tmp_path):
   import cv2
-  lat_rows = [{"head": h, "sampler": s, "compute_dtype": "float32", "median_ms": m, "p99_ms": 2 * m}
-              for h, s, m in (("energy", "one-pass", 0.2), ("diffusion", "ddpm-100", 9.0),
-                              ("diffusion", "ddim-10", 1.1))]
+  lat_rows = [{"head": h, "sampler": s, "compute_dtype": "float32", "median_ms": m, "p99_ms": 2 * m,
+               "variant": v}
+              for h, s, m, v in (("energy", "one-pass", 0.2, "actor"), ("energy", "one-pass", 0.9, "jit"),
+                                 ("diffusion", "ddpm-100", 9.0, "actor"),
+                                 ("diffusion", "ddim-10", 1.1, "actor"))]
   latency = tmp_path / "latency.json"
   latency.write_text(json.dumps({"rows": lat_rows, "device": "cpu", "commit": "abc", "command": "x"}))
   runs = []
@@ -140,7 +154,7 @@ def test_heads_chart_joins_runs_with_their_latency_rows(tmp_path):
   assert cv2.imread(str(tmp_path / "heads.png")) is not None
   mse = {"model": {"head": "mse", "compute_dtype": "float32"}}
   (tmp_path / "e" / "config.json").write_text(json.dumps(mse))
-  with pytest.raises(SystemExit, match="no latency row for head/sampler/dtype"):
+  with pytest.raises(SystemExit, match="no latency row for head/sampler/dtype/variant"):
     chart.main(["--latency", str(latency), *runs, "--out", str(tmp_path / "heads2")])
 
 

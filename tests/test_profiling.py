@@ -26,7 +26,7 @@ def test_top_ops_sums_the_device_timeline_by_op(tmp_path):
   rows, totals = profiling.top_ops(path, k=5)
   assert [(r["name"], r["total_us"], r["count"]) for r in rows] == [("gemm", 400.0, 2), ("fusion.3", 50.0, 1)]
   assert rows[0]["share"] == pytest.approx(400 / 450) and rows[0]["process"] == "/device:GPU:0"
-  assert totals == {"timeline": "device", "total_us": 450.0, "span_us": 490.0}
+  assert totals == {"timeline": "device", "total_us": 450.0, "count": 3, "span_us": 490.0}
   rows, totals = profiling.top_ops(path, k=1)
   assert len(rows) == 1 and totals["total_us"] == 450.0  # the total counts every op, not just the top k
 

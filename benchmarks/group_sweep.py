@@ -10,16 +10,20 @@ of ``ejax.sweep.SCALARS`` fields (one value per variant, zipped: "a=1,2 b=3,4" i
 trained once per seed, all ``vmap``ped in one graph (``ejax.sweep.train_group``). Groups train one after
 another; a group is skipped when what is left of the budget is less than the slowest group so far took
 (``--est-group-s`` before the first). Then every model of every trained group plays the same episodes
-(Diffusion Policy's test seeds) in one graph (``ejax.sweep.evaluate_groups``).
+(Diffusion Policy's test seeds) in one graph (``ejax.sweep.evaluate_groups``). ``--reeval NAME GROUP
+"OVERRIDES"`` adds GROUP's trained models once more under inference-only overrides (the diffusion head
+with DDPM-100 beside its DDIM-10, say), at no training cost.
 
 Writes DIR/group_sweep.json (one row per group x variant: score = mean max reward and success, each as a
 mean over seeds with a 95% t-interval across seeds and a pooled 95% interval; train seconds per group;
-the evaluation's compile and run seconds; device, commit, command) and prints the table.
+the evaluation's compile and run seconds; head, sampler, compute dtype and parameters per model, as
+``benchmarks/heads_chart.py --groups`` reads them; device, commit, command) and prints the table.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import pathlib
 import shlex
@@ -29,7 +33,8 @@ import time
 import jax
 import numpy as np
 
-from ejax import config, report, sweep
+from ejax import config, policy, report, sweep
+from ejax.model import policy_net
 
 
 def parse_scalars(text: str) -> dict[str, tuple[float, ...]]:
@@ -48,6 +53,20 @@ def parse_scalars(text: str) -> dict[str, tuple[float, ...]]:
   return out
 
 
+def reevaluated(group: sweep.Trained, name: str, overrides: list[str]) -> sweep.Trained:
+  """``group``'s trained models under ``name`` with a policy built from its config plus ``overrides``;
+  only inference settings may change (the parameters must still fit the network)."""
+  cfg = config.apply_overrides(group.cfg, overrides)
+  pol = policy.from_config(cfg, group.trainer.stats, group.trainer.info["action_dim"])
+  shapes = lambda tree: jax.tree.map(lambda x: x.shape, tree)  # noqa: E731
+  want = jax.eval_shape(lambda k: policy_net.init_params(pol.net, k, group.trainer.info["obs_dim"]),
+                        jax.random.key(0))
+  if shapes(want) != shapes(jax.tree.map(lambda x: x[0], group.params_K)):
+    raise SystemExit(f"--reeval {name}: {overrides} changes the network's parameters; only inference "
+                     "settings may differ")
+  return dataclasses.replace(group, name=name, cfg=cfg, policy=pol)
+
+
 def main(argv=None) -> int:
   p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
   p.add_argument("--exp", default="pusht")
@@ -58,12 +77,15 @@ def main(argv=None) -> int:
   p.add_argument("--episodes", type=int, default=1000)
   p.add_argument("--budget-s", type=float, default=480.0, help="for training; the evaluation comes after")
   p.add_argument("--est-group-s", type=float, default=120.0)
+  p.add_argument("--reeval", nargs=3, action="append", default=[], metavar=("NAME", "GROUP", "OVERRIDES"),
+                 help="evaluate GROUP's trained models again as NAME with inference-only overrides "
+                      "(e.g. model.inference=ddpm model.inference_steps=100)")
   args = p.parse_args(argv)
   out = pathlib.Path(args.out)
   out.mkdir(parents=True, exist_ok=True)
   base = [t for t in shlex.split(args.base) if t != "--set"]
   groups = [(name, shlex.split(overrides), parse_scalars(scalars)) for name, overrides, scalars in args.group]
-  names = [name for name, _, _ in groups]
+  names = [name for name, _, _ in groups] + [name for name, _, _ in args.reeval]
   if len(set(names)) < len(names):
     raise SystemExit(f"--group names must differ: {names}")
   start, slowest, trained, skipped = time.monotonic(), args.est_group_s, [], []
@@ -86,6 +108,12 @@ def main(argv=None) -> int:
           f"{[round(float(x), 4) for x in final]}", flush=True)
   if not trained:
     raise SystemExit("no group trained inside the budget")
+  for name, src, overrides in args.reeval:
+    if src in {t.name for t in trained}:
+      trained.append(reevaluated(next(t for t in trained if t.name == src), name, shlex.split(overrides)))
+      groups.append((name, next(o for n, o, _ in groups if n == src) + shlex.split(overrides), {}))
+    else:
+      skipped.append(name)
   results, _, timing = sweep.evaluate_groups(trained, args.episodes, jax.random.key(0))
   rows = sweep.table(trained, results)
   by_name = {g.name: g for g in trained}
@@ -97,7 +125,10 @@ def main(argv=None) -> int:
     g = by_name[r["group"]]
     scal = tuple((q, r[q]) for q in g.variants[0] if q != "seed")
     r.update(overrides=overrides_by_name[g.name], steps=g.trainer.total_steps, train_s=g.seconds["train_s"],
-             batch_size=g.cfg.train.batch_size, final_loss=final_loss[(g.name, scal)])
+             batch_size=g.cfg.train.batch_size, final_loss=final_loss[(g.name, scal)],
+             head=g.cfg.model.head, sampler=policy_net.sampler_name(g.cfg.model),
+             compute_dtype=g.cfg.model.compute_dtype,
+             params=policy_net.count_params(jax.tree.map(lambda x: x[0], g.params_K)))
     r["label"] = r["group"] + "".join(f" {k.split('.')[1]}={r[k]:g}" for k in sweep.SCALARS if k in r)
   print(sweep.format_table(rows, metric="max_reward", label="label"))
   print(sweep.format_table(rows, metric="success", label="label"))

@@ -3,12 +3,15 @@ batch-1 latency and parameter count, from runs and a latency record made on the 
 
     python benchmarks/heads_chart.py --latency benchmarks/results/latency.json \\
         --run runs/heads/energy --run runs/heads/mse --run runs/heads/diffusion \\
-        [--out benchmarks/results/heads]
+        [--variant actor] [--out benchmarks/results/heads]
+    python benchmarks/heads_chart.py --latency LATENCY.json --groups runs/groups/group_sweep.json
 
 Each ``--run`` is a training run directory (``report.json`` + ``config.json``, as ``python -m ejax.train``
-or ``benchmarks/pusht_sweep.py`` leave them); its head, sampler and compute dtype pick the matching row
-of the latency record (``benchmarks/latency.py``). Writes ``OUT.md`` (table), ``OUT.png`` (x: latency,
-log scale; y: success; bubble area: parameters) and ``OUT.json``.
+or ``benchmarks/pusht_sweep.py`` leave them), each ``--groups`` a ``benchmarks/group_sweep.py`` record (a
+row per group x variant, seeds pooled); its head, sampler and compute dtype pick the matching row of the
+latency record (``benchmarks/latency.py``) measured as ``--variant`` (default ``actor``: ``ejax.serve``).
+Writes ``OUT.md`` (table), ``OUT.png`` (x: latency, log scale; y: success; bubble area: parameters) and
+``OUT.json``.
 """
 
 from __future__ import annotations
@@ -18,29 +21,44 @@ import json
 import pathlib
 import sys
 
+from ejax.model import policy_net
 
-def sampler_of(model_cfg: dict) -> str:
-  if model_cfg["head"] != "diffusion":
-    return "one-pass"
-  return f"{model_cfg.get('inference', 'ddim')}-{model_cfg.get('inference_steps', 10)}"
+
+def latency_of(what: str, want: tuple, latency_rows: list[dict], variant: str) -> dict:
+  """The latency row of (head, sampler, compute dtype) measured as ``variant``; exits naming what exists."""
+  key = lambda r: (r["head"], r["sampler"], r["compute_dtype"], r.get("variant", "jit"))  # noqa: E731
+  match = [r for r in latency_rows if key(r) == (*want, variant)]
+  if not match:
+    have = sorted({key(r) for r in latency_rows})
+    raise SystemExit(f"{what}: no latency row for head/sampler/dtype/variant {(*want, variant)}; "
+                     f"the record has {have}")
+  return {"latency_median_ms": match[0]["median_ms"], "latency_p99_ms": match[0]["p99_ms"]}
 
 
 def row_for(run_dir: pathlib.Path, latency_rows: list[dict], variant: str = "actor") -> dict:
   report = json.loads((run_dir / "report.json").read_text())
   model = json.loads((run_dir / "config.json").read_text())["model"]
-  want = (model["head"], sampler_of(model), model["compute_dtype"])
-  key = lambda r: (r["head"], r["sampler"], r["compute_dtype"], r.get("variant", "jit"))  # noqa: E731
-  match = [r for r in latency_rows if key(r) == (*want, variant)]
-  if not match:
-    have = sorted({key(r) for r in latency_rows})
-    raise SystemExit(f"{run_dir}: no latency row for head/sampler/dtype/variant {(*want, variant)}; "
-                     f"the record has {have}")
+  want = (model["head"], policy_net.sampler_name(model), model["compute_dtype"])
   final = report["final_eval"]
   return {"run": str(run_dir), "head": want[0], "sampler": want[1], "compute_dtype": want[2],
           "params": report["params"], "episodes": final["episodes"], "score": final["score"],
           "success": final["success"]["mean"], "success_ci95": final["success"]["ci95"],
-          "latency_median_ms": match[0]["median_ms"], "latency_p99_ms": match[0]["p99_ms"],
+          **latency_of(str(run_dir), want, latency_rows, variant),
           "device": report.get("device"), "commit": report.get("commit")}
+
+
+def rows_for_groups(path: pathlib.Path, latency_rows: list[dict], variant: str = "actor") -> list[dict]:
+  """One row per row of a ``benchmarks/group_sweep.py`` record (success and score pooled over its seeds)."""
+  record = json.loads(path.read_text())
+  out = []
+  for g in record["rows"]:
+    want = (g["head"], g["sampler"], g["compute_dtype"])
+    out.append({"run": f"{path}:{g['label']}", "head": want[0], "sampler": want[1], "compute_dtype": want[2],
+                "params": g["params"], "episodes": g["episodes"] * len(g["seeds"]), "score": g["max_reward"],
+                "success": g["success"], "success_ci95": g["success_pooled_ci95"],
+                **latency_of(g["label"], want, latency_rows, variant),
+                "device": record.get("device"), "commit": record.get("commit")})
+  return out
 
 
 def table(rows: list[dict], latency: dict) -> str:
@@ -83,12 +101,17 @@ def plot(rows: list[dict], latency: dict, path: pathlib.Path) -> None:
 def main(argv=None) -> int:
   p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
   p.add_argument("--latency", required=True, help="JSON written by benchmarks/latency.py")
-  p.add_argument("--run", action="append", required=True, help="a training run directory (repeat)")
+  p.add_argument("--run", action="append", default=[], help="a training run directory (repeat)")
+  p.add_argument("--groups", action="append", default=[], help="a group_sweep.json (repeat): one row per "
+                 "group x variant")
   p.add_argument("--out", default="benchmarks/results/heads")
   p.add_argument("--variant", default="actor", help="which latency rows (benchmarks/latency.py --variants)")
   args = p.parse_args(argv)
   latency = json.loads(pathlib.Path(args.latency).read_text())
+  if not args.run and not args.groups:
+    p.error("give at least one --run or --groups")
   rows = [row_for(pathlib.Path(r), latency["rows"], args.variant) for r in args.run]
+  rows += [r for g in args.groups for r in rows_for_groups(pathlib.Path(g), latency["rows"], args.variant)]
   out = pathlib.Path(args.out)
   out.parent.mkdir(parents=True, exist_ok=True)
   out.with_suffix(".md").write_text(table(rows, latency))

@@ -78,9 +78,7 @@ def measure(cfg, calls: int, variant: str = "jit", profile_dir: pathlib.Path | N
     o = jax.tree.map(np.asarray, obs) if variant == "host" else obs
     args_list = [(o,)] * calls
   times = timed(fn, args_list)
-  sampler = "one-pass"
-  if cfg.model.head == "diffusion":
-    sampler = f"{cfg.model.inference}-{cfg.model.inference_steps}"
+  sampler = policy_net.sampler_name(cfg.model)
   prof = None
   if profile_dir is not None:
     prof = profiling.profile(lambda: jax.block_until_ready(fn(*args_list[0])), 20,

@@ -168,10 +168,28 @@ def test_group_sweep_trains_variants_in_one_graph_and_evaluates_them(tmp_path, p
     gs.parse_scalars("optim.lr=1e-4,3e-4 loss.alpha=1")
   with pytest.raises(SystemExit, match="no group trained"):
     gs.main(["--exp", "pusht:smoke", "--out", str(tmp_path), "--budget-s", "0", "--group", "a", "", ""])
-  gs.main(["--exp", "pusht:smoke", "--out", str(tmp_path), "--seeds", "0", "--episodes", "2",
-           "--base", f"--set data.path={pusht_zarr} --set train.num_steps=10", "--budget-s", "600",
-           "--group", "base", "", "optim.lr=1e-4,3e-3"])
+  base = ["--exp", "pusht:smoke", "--out", str(tmp_path), "--seeds", "0", "--episodes", "2",
+          "--base", f"--set data.path={pusht_zarr} --set train.num_steps=10", "--budget-s", "600"]
+  with pytest.raises(SystemExit, match="changes the network's parameters"):
+    gs.main(base + ["--group", "base", "", "", "--reeval", "wide", "base", "model.width=64"])
+  gs.main(base + ["--group", "base", "", "optim.lr=1e-4,3e-3", "--group", "diff", "model.head=diffusion", "",
+                  "--reeval", "ddpm", "diff", "model.inference=ddpm model.inference_steps=4"])
   out = record(tmp_path / "group_sweep.json")
-  assert [r["label"] for r in out["rows"]] == ["base lr=0.0001", "base lr=0.003"]
+  assert [(r["label"], r["head"], r["sampler"]) for r in out["rows"]] == [
+      ("base lr=0.0001", "energy", "one-pass"), ("base lr=0.003", "energy", "one-pass"),
+      ("diff", "diffusion", "ddim-10"), ("ddpm", "diffusion", "ddpm-4")]
+  diff, ddpm = out["rows"][2:]
+  assert diff["params"] == ddpm["params"] > 0 and diff["final_loss"] == ddpm["final_loss"]  # same models
+  lat = [{"head": h, "sampler": smp, "compute_dtype": "float32", "variant": "actor", "median_ms": m,
+          "p99_ms": m} for h, smp, m in (("energy", "one-pass", 0.3), ("diffusion", "ddim-10", 1.0),
+                                         ("diffusion", "ddpm-4", 0.5))]
+  (tmp_path / "lat.json").write_text(json.dumps({"rows": lat, "device": "cpu", "commit": "c",
+                                                 "command": "x"}))
+  assert script("heads_chart").main(["--latency", str(tmp_path / "lat.json"), "--groups",
+                                     str(tmp_path / "group_sweep.json"), "--out", str(tmp_path / "h")]) == 0
+  chart = json.loads((tmp_path / "h.json").read_text())["rows"]
+  assert [(r["sampler"], r["latency_median_ms"], r["success"]) for r in chart] == [
+      (r["sampler"], m, r["success"]) for r, m in zip(out["rows"], (0.3, 0.3, 1.0, 0.5))]
+  out["rows"] = out["rows"][:2]
   assert all(r["episodes"] == 2 and r["steps"] == 10 and 0 <= r["max_reward"] <= 1 for r in out["rows"])
   assert out["rows"][0]["final_loss"] != out["rows"][1]["final_loss"]  # the learning rate was used

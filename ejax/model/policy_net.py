@@ -232,5 +232,13 @@ def make_sampler(net: PolicyNet, noise_dist: str) -> Callable[..., jax.Array]:
   return sample_actions
 
 
+def sampler_name(model_cfg) -> str:
+  """How a config's chunks are drawn: "one-pass" (energy, MSE) or "<inference>-<steps>" (diffusion, e.g.
+  "ddim-10"). ``model_cfg``: a ConfigDict or the plain dict a run's config.json holds."""
+  if model_cfg["head"] != "diffusion":
+    return "one-pass"
+  return f"{model_cfg.get('inference', 'ddim')}-{model_cfg.get('inference_steps', 10)}"
+
+
 def count_params(params) -> int:
   return sum(int(x.size) for x in jax.tree.leaves(params))

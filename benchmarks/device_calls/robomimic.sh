@@ -18,5 +18,6 @@ for T in ${TASKS:-lift can square}; do
     --set eval.every_steps=0 --set eval.final_episodes=1000 --workdir runs/rm_$T --no-progress
   [ -f runs/rm_$T/report.json ] || python -m ejax.evaluate --ckpt runs/rm_$T --episodes 1000 --out runs/rm_$T/partial_eval.json
 done  # the HDF5s stay in runs/rm (pack.sh leaves *.hdf5 behind)
-el latency; python benchmarks/latency.py --exp lift --set data.path=runs/rm/lift.hdf5 --heads energy --calls 300 --out runs/rm/latency_lift.json
+el latency; python benchmarks/latency.py --exp lift --set data.path=runs/rm/lift.hdf5 --heads energy --dtypes bfloat16 \
+  --variants jit actor --calls 300 --out runs/rm/latency_lift.json
 el done

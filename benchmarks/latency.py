@@ -32,7 +32,7 @@ DIFFUSION_SAMPLERS = (["model.inference=ddpm", "model.inference_steps=100"],
                       ["model.inference=ddim", "model.inference_steps=10"])
 
 
-VARIANTS = ("jit", "actor", "actor_flat", "host")
+VARIANTS = ("jit", "actor", "actor_flat", "actor_const", "host")
 
 
 def timed(fn, args_list, warmup: int = 50) -> np.ndarray:
@@ -51,10 +51,11 @@ def measure(cfg, calls: int, variant: str = "jit", profile_dir: pathlib.Path | N
   """One row: a batch-1 history (frames too for an image policy) -> one 16-action chunk.
 
   ``jit``: the network's jitted sampler on a normalised history, fp32 params, a fresh key per call (keys
-  split beforehand, outside the timing). ``actor`` / ``actor_flat``: ``ejax.serve.compile_actor`` (env
-  units in and out, params cast once to the compute dtype, key carried inside the call, AOT-compiled;
-  ``_flat``: params as one buffer). ``host``: ``actor`` with the history coming from host memory (numpy)
-  and the chunk copied back to it, as a robot's control loop sees a call."""
+  split beforehand, outside the timing). ``actor`` / ``actor_flat`` / ``actor_const``:
+  ``ejax.serve.compile_actor`` (env units in and out, params cast once to the compute dtype, key carried
+  inside the call) with its weights as a pytree argument / one flat buffer / closed over. ``host``:
+  ``actor`` with the history coming from host memory (numpy) and the chunk copied back to it, as a
+  robot's control loop sees a call."""
   env = evaluate.make_env(cfg)
   pol, params = policy.untrained(cfg, env, jax.random.key(0))
   net, action_dim = pol.net, pol.net.action_dim
@@ -69,7 +70,8 @@ def measure(cfg, calls: int, variant: str = "jit", profile_dir: pathlib.Path | N
     if isinstance(obs, dict):  # the actor takes env units: uint8 frames at the env's resolution
       obs = dict(obs, image=jnp.zeros((1, net.obs_horizon, *env.observation_shapes[pol.image_key]),
                                        jnp.uint8))
-    actor = serve.compile_actor(pol, params, jax.random.key(2), obs, flat=variant == "actor_flat")
+    mode = {"actor_flat": "flat", "actor_const": "const"}.get(variant, "args")
+    actor = serve.compile_actor(pol, params, jax.random.key(2), obs, weights=mode)
     state = {"actor": actor}
 
     def fn(o):

@@ -3,16 +3,17 @@
     actor = serve.compile_actor(pol, params, jax.random.key(0), obs_example)
     chunk_BxHxA, actor = actor.act(obs_hist_BxTxO)      # env units in, env units out; key carried
 
-What a batch-1 call costs on a GPU is mostly launches, not arithmetic (``benchmarks/latency.py --profile``:
-the device is busy ~10 % of a 1.5 ms call). ``compile_actor`` removes the host-side work that does not
-have to happen per call:
+What a batch-1 call costs on a GPU is mostly the host and launches, not arithmetic (``benchmarks/latency.py
+--profile``, H100: ~170 kernels, 0.24-0.29 ms of device time in a ~0.55 ms call). ``compile_actor``
+removes the per-call work that does not have to happen per call:
 
 - parameters are cast once to the compute dtype (bf16 policies otherwise convert every weight every call),
-- optionally flattened into one buffer (``flat=True``: one argument to transfer-check instead of ~150),
+- passed as a pytree (``weights="args"``), one flat buffer (``"flat"``: one argument instead of ~150, sliced
+  inside the call) or closed over (``"const"``: the call takes only the observation and the key),
 - the RNG key lives in the actor's state and is split inside the compiled call (no ``split``/indexing
   dispatches between calls),
-- the call is lowered and compiled ahead of time for the observation's shape (``jax.jit(...).lower``),
-  so a call is one executable launch with no tracing-cache lookup.
+- the call is compiled once, for the observation's shape, before the first real call; it stays a plain
+  ``jax.jit`` function (C++ dispatch: an AOT ``Compiled`` object's call is slower through Python).
 
 The numbers each of these buys are in ``benchmarks/RESULTS.md`` (latency rows by ``variant``).
 """
@@ -35,16 +36,19 @@ def cast_params(params, dtype) -> dict:
   return jax.tree.map(lambda x: x.astype(dtype) if jnp.issubdtype(x.dtype, jnp.floating) else x, params)
 
 
+WEIGHTS = ("args", "flat", "const")
+
+
 @dataclasses.dataclass(frozen=True)
 class Actor:
-  """A compiled policy call and its state (parameters as passed to it, the next RNG key)."""
-  call: Callable            # (weights, obs, key) -> (chunk, next_key), compiled
-  weights: object           # cast params, or their flat buffer
+  """A compiled policy call and its state (the weights it is passed, if any; the next RNG key)."""
+  fn: Callable              # (*weights, obs, key) -> (chunk, next_key), jitted and already compiled
+  weights: tuple            # () when the weights are inside the executable
   key: jax.Array
 
   def act(self, obs_hist_BxTxO) -> tuple[jax.Array, "Actor"]:
     """(B, To, O) env units -> ((B, H, A) env units, the actor with the next key)."""
-    chunk_BxHxA, key = self.call(self.weights, obs_hist_BxTxO, self.key)
+    chunk_BxHxA, key = self.fn(*self.weights, obs_hist_BxTxO, self.key)
     return chunk_BxHxA, dataclasses.replace(self, key=key)
 
 
@@ -59,15 +63,42 @@ def make_call(pol: policy_lib.Policy, unflatten: Callable | None = None) -> Call
   return call
 
 
-def compile_actor(pol: policy_lib.Policy, params, key: jax.Array, obs_example, flat: bool = False
+def compile_actor(pol: policy_lib.Policy, params, key: jax.Array, obs_example, weights: str = "args"
                   ) -> Actor:
-  """An ``Actor`` compiled for ``obs_example``'s shape and dtype (a (B, To, O) array, or the image dict).
+  """An ``Actor`` compiled for ``obs_example``'s shape and dtype (a (B, To, O) array, or the image dict);
+  another shape later is an error (``chex.assert_max_traces``), not a silent recompile.
 
-  ``flat``: pass the parameters as one buffer and slice them inside the call."""
-  weights = cast_params(params, pol.net.dtype)
-  unflatten = None
-  if flat:
-    weights, unflatten = ravel_pytree(weights)
-  fn = jax.jit(make_call(pol, unflatten))
-  compiled = fn.lower(weights, obs_example, key).compile()
-  return Actor(compiled, weights, key)
+  ``weights``: how the cast parameters reach the call. ``args``: as a pytree argument; ``flat``: as one
+  buffer sliced inside the call; ``const``: closed over, so the call takes only (obs, key)."""
+  if weights not in WEIGHTS:
+    raise ValueError(f"weights={weights!r}; valid: {WEIGHTS}")
+  cast = cast_params(params, pol.net.dtype)
+  if weights == "flat":
+    flat, unflatten = ravel_pytree(cast)
+    fn, args = make_call(pol, unflatten), (flat,)
+  elif weights == "const":
+    call = make_call(pol)
+    fn, args = (lambda obs, k: call(cast, obs, k)), ()
+  else:
+    fn, args = make_call(pol), (cast,)
+  fn = jax.jit(_trace_once(fn, _shapes(obs_example)))
+  jax.block_until_ready(fn(*args, obs_example, key))  # compile now, not in the control loop
+  return Actor(fn, args, key)
+
+
+def _shapes(tree) -> object:
+  return jax.tree.map(lambda x: (tuple(x.shape), str(x.dtype)), tree)
+
+
+def _trace_once(fn: Callable, compiled_for) -> Callable:
+  """``fn`` that refuses a second trace (a new observation shape or dtype), naming both."""
+  traces = []
+
+  def traced(*args):
+    if traces:
+      raise ValueError(f"this actor was compiled for observations {compiled_for}; got {_shapes(args[-2])}. "
+                       "Compile another actor for that shape (serve.compile_actor)")
+    traces.append(1)
+    return fn(*args)
+
+  return traced

@@ -40,10 +40,10 @@ def test_latency_rows_per_head_and_sampler(tmp_path):
 def test_latency_actor_variants(tmp_path):
   out = tmp_path / "latency.json"
   assert script("latency").main(["--exp", "pusht:smoke", "--heads", "energy", "--dtypes", "bfloat16",
-                                 "--variants", "actor", "actor_flat", "host", "--calls", "5",
+                                 "--variants", "actor", "actor_flat", "actor_const", "host", "--calls", "5",
                                  "--out", str(out)]) == 0
   rows = record(out)["rows"][1:]
-  assert [r["variant"] for r in rows] == ["actor", "actor_flat", "host"]
+  assert [r["variant"] for r in rows] == ["actor", "actor_flat", "actor_const", "host"]
   assert all(r["compute_dtype"] == "bfloat16" and r["median_ms"] > 0 for r in rows)
 
 

@@ -26,12 +26,12 @@ def _obs(pol, seed=1):
   return jax.random.uniform(jax.random.key(seed), (1, pol.obs_horizon, obs_dim), maxval=512.0)
 
 
-@pytest.mark.parametrize("flat", [False, True])
-def test_actor_matches_sample_chunk_and_carries_its_key(flat):
+@pytest.mark.parametrize("weights", serve.WEIGHTS)
+def test_actor_matches_sample_chunk_and_carries_its_key(weights):
   pol, params, _ = _policy("pusht:smoke")
   obs = _obs(pol)
   key = jax.random.key(7)
-  actor = serve.compile_actor(pol, params, key, obs, flat=flat)
+  actor = serve.compile_actor(pol, params, key, obs, weights=weights)
   chunks = []
   for _ in range(3):
     chunk, actor = actor.act(obs)
@@ -58,10 +58,14 @@ def test_actor_casts_weights_once_to_the_compute_dtype_and_traces_once():
   for _ in range(3):
     chunk, key = fn(weights, obs, key)
   assert chunk.dtype == jnp.float32 and np.isfinite(np.asarray(chunk)).all()
-  actor = serve.compile_actor(pol, params, jax.random.key(0), obs, flat=True)
-  assert actor.weights.dtype == jnp.bfloat16 and actor.weights.ndim == 1
-  with pytest.raises(TypeError):  # compiled for (1, To, O): another shape is an error, not a retrace
+  actor = serve.compile_actor(pol, params, jax.random.key(0), obs, weights="flat")
+  (flat,) = actor.weights
+  assert flat.dtype == jnp.bfloat16 and flat.ndim == 1
+  assert serve.compile_actor(pol, params, jax.random.key(0), obs, weights="const").weights == ()
+  with pytest.raises(ValueError, match=r"compiled for observations \(\(1, 2, 20\), 'float32'\); got \(\(2,"):
     actor.act(jnp.zeros((2,) + obs.shape[1:]))
+  with pytest.raises(ValueError, match="valid"):
+    serve.compile_actor(pol, params, jax.random.key(0), obs, weights="baked")
 
 
 def test_image_actor_takes_uint8_frames():

@@ -8,8 +8,8 @@ nvidia-smi --query-gpu=name --format=csv,noheader
 R=runs/A; mkdir -p $R
 T0=$(date +%s); el() { echo "[t=$(( $(date +%s) - T0 ))s] $*"; }
 el latency
-python benchmarks/latency.py --heads energy mse diffusion --dtypes bfloat16 \
-  --variants jit actor actor_const actor_flat host --calls 1000 --profile $R/prof --out $R/latency_actor.json
+python benchmarks/latency.py --heads energy diffusion --dtypes bfloat16 \
+  --variants jit actor actor_const actor_flat --calls 1000 --profile $R/prof --out $R/latency_actor.json
 el latency image
 python benchmarks/latency.py --exp pusht_image --heads energy --dtypes bfloat16 --variants jit actor_const \
   --calls 300 --out $R/latency_image_actor.json

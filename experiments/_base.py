@@ -28,8 +28,10 @@ def base_config() -> ml_collections.ConfigDict:
   cfg.model.depth = 8
   cfg.model.num_heads = 4
   cfg.model.mlp_ratio = 4
-  cfg.model.dropout = 0.0
-  cfg.model.attention = "full"        # full | causal | prefix
+  # DP-T's recipe (causal mask, dropout 0.01, decay on kernels only): PushT score 0.669 vs 0.561 with full
+  # attention, no dropout and decay on everything (benchmarks/RESULTS.md, "Heads and DP-T's recipe")
+  cfg.model.dropout = 0.01
+  cfg.model.attention = "causal"      # full | causal | prefix
   cfg.model.encoder_hidden = ()
   cfg.model.head = "energy"           # energy | mse | diffusion
   cfg.model.head_depth = 3
@@ -57,7 +59,7 @@ def base_config() -> ml_collections.ConfigDict:
   cfg.optim.b1 = 0.9
   cfg.optim.b2 = 0.95
   cfg.optim.weight_decay = 1e-3
-  cfg.optim.decay = "all"             # all | kernels (DP-T: no decay on biases, norms, embeddings)
+  cfg.optim.decay = "kernels"         # kernels (DP-T: no decay on biases, norms, embeddings) | all
   cfg.optim.warmup_steps = 500
   cfg.optim.schedule = "cosine"       # cosine | constant
   cfg.optim.grad_clip = 1.0

@@ -2,9 +2,11 @@
 
 Pre-LayerNorm blocks (as DP-T and GPT-2). Which token may attend to which is a config choice:
 
-- ``full`` (default): every token sees every token. The chunk is produced in one pass, so there is no
+- ``full``: every token sees every token. The chunk is produced in one pass, so there is no
   autoregression to protect; each action token sees the observations and all other action tokens.
-- ``causal``: token i sees tokens <= i (observations first, then action tokens in time order), as DP-T.
+- ``causal`` (the experiments' default, with DP-T's dropout and decay: it scored higher on PushT,
+  benchmarks/RESULTS.md): token i sees tokens <= i (observations first, then action tokens in time
+  order), as DP-T.
 - ``prefix``: observation tokens see only observation tokens; action tokens see everything (prefix LM).
 """
 

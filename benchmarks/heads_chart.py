@@ -10,8 +10,8 @@ Each ``--run`` is a training run directory (``report.json`` + ``config.json``, a
 or ``benchmarks/pusht_sweep.py`` leave them), each ``--groups`` a ``benchmarks/group_sweep.py`` record (a
 row per group x variant, seeds pooled); its head, sampler and compute dtype pick the matching row of the
 latency record (``benchmarks/latency.py``) measured as ``--variant`` (default ``actor``: ``ejax.serve``).
-Writes ``OUT.md`` (table), ``OUT.png`` (x: latency, log scale; y: success; bubble area: parameters) and
-``OUT.json``.
+Writes ``OUT.md`` (table), ``OUT.png`` (x: latency, log scale; y: score, Diffusion Policy's PushT metric,
+which the paper's chart calls success; bubble area: parameters) and ``OUT.json``.
 """
 
 from __future__ import annotations
@@ -40,7 +40,8 @@ def row_for(run_dir: pathlib.Path, latency_rows: list[dict], variant: str = "act
   model = json.loads((run_dir / "config.json").read_text())["model"]
   want = (model["head"], policy_net.sampler_name(model), model["compute_dtype"])
   final = report["final_eval"]
-  return {"run": str(run_dir), "head": want[0], "sampler": want[1], "compute_dtype": want[2],
+  return {"run": str(run_dir), "label": run_dir.name, "head": want[0], "sampler": want[1],
+          "compute_dtype": want[2],
           "params": report["params"], "episodes": final["episodes"], "score": final["score"],
           "success": final["success"]["mean"], "success_ci95": final["success"]["ci95"],
           **latency_of(str(run_dir), want, latency_rows, variant),
@@ -53,7 +54,8 @@ def rows_for_groups(path: pathlib.Path, latency_rows: list[dict], variant: str =
   out = []
   for g in record["rows"]:
     want = (g["head"], g["sampler"], g["compute_dtype"])
-    out.append({"run": f"{path}:{g['label']}", "head": want[0], "sampler": want[1], "compute_dtype": want[2],
+    out.append({"run": f"{path}:{g['label']}", "label": g["label"], "head": want[0], "sampler": want[1],
+                "compute_dtype": want[2],
                 "params": g["params"], "episodes": g["episodes"] * len(g["seeds"]), "score": g["max_reward"],
                 "success": g["success"], "success_ci95": g["success_pooled_ci95"],
                 **latency_of(g["label"], want, latency_rows, variant),
@@ -63,13 +65,14 @@ def rows_for_groups(path: pathlib.Path, latency_rows: list[dict], variant: str =
 
 def table(rows: list[dict], latency: dict) -> str:
   lines = [f"Latency: {latency['device']}, batch 1, commit {latency['commit']}, `{latency['command']}`.", "",
-           "| head | sampler | params | latency median / p99 (ms) | success (95% CI) | score | episodes |",
-           "|---|---|---|---|---|---|---|"]
+           "| run | head | sampler | params | latency median / p99 (ms) | score | success (95% CI) "
+           "| episodes |",
+           "|---|---|---|---|---|---|---|---|"]
   for r in rows:
     lo, hi = r["success_ci95"]
-    lines.append(f"| {r['head']} | {r['sampler']} | {r['params'] / 1e6:.2f} M | "
-                 f"{r['latency_median_ms']:.3f} / {r['latency_p99_ms']:.3f} | {r['success']:.3f} "
-                 f"({lo:.3f}-{hi:.3f}) | {r['score']:.3f} | {r['episodes']} |")
+    lines.append(f"| {r['label']} | {r['head']} | {r['sampler']} | {r['params'] / 1e6:.2f} M | "
+                 f"{r['latency_median_ms']:.3f} / {r['latency_p99_ms']:.3f} | {r['score']:.3f} | "
+                 f"{r['success']:.3f} ({lo:.3f}-{hi:.3f}) | {r['episodes']} |")
   return "\n".join(lines) + "\n"
 
 
@@ -77,21 +80,28 @@ def plot(rows: list[dict], latency: dict, path: pathlib.Path) -> None:
   import matplotlib
   matplotlib.use("Agg")
   import matplotlib.pyplot as plt
+  import matplotlib.ticker
 
-  fig, ax = plt.subplots(figsize=(6, 4))
+  fig, ax = plt.subplots(figsize=(7, 4.5))
   biggest = max(r["params"] for r in rows)
+  seen: dict = {}
   for r in rows:
-    lo, hi = r["success_ci95"]
-    ax.errorbar(r["latency_median_ms"], r["success"], yerr=[[r["success"] - lo], [hi - r["success"]]],
-                fmt="none", ecolor="grey", lw=1)
-    ax.scatter(r["latency_median_ms"], r["success"], s=1500 * r["params"] / biggest, alpha=0.5)
-    ax.annotate(f"{r['head']} ({r['sampler']})\n{r['params'] / 1e6:.1f} M",
-                (r["latency_median_ms"], r["success"]), textcoords="offset points", xytext=(8, 8), fontsize=8)
+    ax.scatter(r["latency_median_ms"], r["score"], s=1500 * r["params"] / biggest, alpha=0.5)
+    at = (r["latency_median_ms"], round(r["score"], 2))
+    nth = seen[at] = seen.get(at, -1) + 1  # rows at the same point: labels one under another
+    ax.annotate(f"{r['label']} ({r['sampler']}): {r['score']:.3f}, {r['params'] / 1e6:.1f} M",
+                (r["latency_median_ms"], r["score"]), textcoords="offset points", xytext=(0, -26 - 9 * nth),
+                ha="center", fontsize=6.5)
   ax.set_xscale("log")
+  lo, hi = min(r["latency_median_ms"] for r in rows) / 2, max(r["latency_median_ms"] for r in rows) * 2
+  ax.set_xlim(lo, hi)
+  ax.set_xticks([t for t in (0.1, 0.2, 0.3, 0.5, 1, 2, 3, 5, 10, 20, 50) if lo <= t <= hi])
+  ax.xaxis.set_major_formatter(matplotlib.ticker.FormatStrFormatter("%g"))
+  ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
   ax.set_xlabel("batch-1 latency, median (ms, log scale)")
-  ax.set_ylabel("PushT success rate")
+  ax.set_ylabel("PushT score (DP's mean max coverage)")
   ax.set_ylim(0, 1)
-  ax.set_title(f"PushT: success vs latency (area: parameters)\n{latency['device']}, batch 1, "
+  ax.set_title(f"PushT: score vs latency (area: parameters)\n{latency['device']}, batch 1, "
                f"commit {latency['commit']}", fontsize=9)
   fig.tight_layout()
   fig.savefig(path, dpi=120)

@@ -149,7 +149,7 @@ def test_heads_chart_joins_runs_with_their_latency_rows(tmp_path):
   rows = json.loads((tmp_path / "heads.json").read_text())["rows"]
   assert [(r["head"], r["sampler"], r["latency_median_ms"]) for r in rows] == [
       ("energy", "one-pass", 0.2), ("diffusion", "ddim-10", 1.1)]
-  assert "| diffusion | ddim-10 | 0.00 M | 1.100 / 2.200 | 0.600 (0.570-0.630) | 0.700 | 1000 |" in (
+  assert "| d | diffusion | ddim-10 | 0.00 M | 1.100 / 2.200 | 0.700 | 0.600 (0.570-0.630) | 1000 |" in (
       tmp_path / "heads.md").read_text()
   assert cv2.imread(str(tmp_path / "heads.png")) is not None
   mse = {"model": {"head": "mse", "compute_dtype": "float32"}}

@@ -1,7 +1,7 @@
-"""Can (PickPlaceCan) on MJX: robosuite's success region, the can standing in its bin, robomimic's 14-D
-object observation (pose in the eef frame), MJX-vs-CPU parity through a grasp (one compiled scan), the can
-and the fingers against the bin floor and walls (one compiled call, with CPU parity), and can:smoke
-training and evaluating in the MJX env."""
+"""Can (PickPlaceCan) on MJX: robosuite's success test (the bin quadrant, and the gripper away from the
+can), the can standing in its bin, robomimic's 14-D object observation (pose in the eef frame), MJX-vs-CPU
+parity through a grasp (one compiled scan), the can and the fingers against the bin floor and walls (one
+compiled call, with CPU parity), and can:smoke training and evaluating in the MJX env."""
 
 import jax
 import jax.numpy as jnp
@@ -50,8 +50,36 @@ def test_can_stands_in_bin1_where_robosuite_places_it(env):
   ((0.2, 0.4, 0.95), False),    # above the bin (still carried high)
 ])
 def test_success_is_robosuites_quadrant_test(env, xyz, inside):
+  # (the eef site of the bare data is at the origin, > 0.9 m from every can here: the gripper is away)
   qpos = env._data0.qpos.at[can.CAN_QPOS].set(jnp.array([*xyz, 1.0, 0.0, 0.0, 0.0]))
   assert bool(env.success(env._data0.replace(qpos=qpos))) == inside
+
+
+def test_success_needs_the_gripper_away_from_the_can(env, grasp_trace):
+  """robosuite's _check_success also asks r_reach = 1 - tanh(10 |eef - can|) < 0.6, i.e. the eef site more
+  than 4.24 cm from the can's body position. The can in its quadrant of bin2 with the gripper holding it
+  (the eef where the grasp trace's pinch holds it, measured on CPU MuJoCo: ~1.4 cm above the can's centre)
+  is no success; the same can with the gripper 20 cm above it is one, and the edge lies at 4.24 cm."""
+  m = env.mj_model
+  d = mujoco.MjData(m)
+  d.qpos[:] = grasp_trace[2][-1]  # the can lifted in the pinch
+  mujoco.mj_kinematics(m, d)
+  held_3 = d.site_xpos[env.eef_site] - d.qpos[can.CAN_QPOS][:3]
+  assert np.linalg.norm(held_3) < 0.03, held_3
+  can_3 = np.array([0.2, 0.4, can.FLOOR + can.CAN_HALF_HEIGHT])  # standing in its quadrant of bin2
+  qpos = env._data0.qpos.at[can.CAN_QPOS].set(jnp.asarray([*can_3, 1.0, 0.0, 0.0, 0.0]))
+  data = env._data0.replace(qpos=qpos)
+  assert bool(env.in_target_bin(data))
+
+  def success_with_eef_at(eef_3):
+    return bool(env.success(data.replace(site_xpos=data.site_xpos.at[env.eef_site].set(eef_3))))
+
+  assert not success_with_eef_at(can_3 + held_3)  # held: in the bin, but no success
+  assert success_with_eef_at(can_3 + np.array([0.0, 0.0, 0.2]))  # let go, the gripper far above
+  np.testing.assert_allclose(can.RELEASE_DIST, np.arctanh(0.4) / 10)
+  for direction in np.eye(3):
+    assert not success_with_eef_at(can_3 + (can.RELEASE_DIST - 1e-3) * direction)
+    assert success_with_eef_at(can_3 + (can.RELEASE_DIST + 1e-3) * direction)
 
 
 def test_object_obs_is_the_can_pose_in_the_eef_frame(env):

@@ -5,8 +5,11 @@ floor at z = 0.8; the Panda at (-0.5, -0.1, 0.912). Can placement as robosuite's
 (x_range +-(0.39 / 2 - 0.05), y_range +-(0.49 / 2 - 0.05) about bin1's centre with
 ensure_object_boundary_in_range, which takes off the can's horizontal radius, 0.0354 from its
 horizontal_radius_site): x ~ U(-0.110, 0.110), y ~ U(-0.160, 0.160), yaw ~ U(0, 2 pi), on the floor.
-Success (robosuite's `not_in_bin` for the can's bin, quadrant 3): can centre with
-0.1 < x < 0.295, 0.28 < y < 0.525 and 0.8 < z < 0.9.
+Success (robosuite's PickPlace._check_success for the can, object 3): the can's centre in its quadrant of
+bin2 (`not_in_bin` false: 0.1 < x < 0.295, 0.28 < y < 0.525 and 0.8 < z < 0.9) and the gripper away from
+it: r_reach = 1 - tanh(10 d) < 0.6 for d the distance from the end-effector site (the point the OSC
+controls, robosuite's eef site) to the can's body position, i.e. d > atanh(0.4) / 10 = 0.0424 m. A can
+still held in the pinch (d ~ 1-2 cm) is not a success; the gripper must let go and move off.
 object obs (14): Can_pos (3), Can_quat (4, xyzw), Can_to_robot0_eef_pos (3), Can_to_robot0_eef_quat (4)
 (the can's pose in the end-effector frame).
 
@@ -49,6 +52,8 @@ TARGET_LO_3 = (BIN2_2[0], BIN2_2[1], FLOOR)
 TARGET_HI_3 = (BIN2_2[0] + BIN_SIZE_2[0] / 2, BIN2_2[1] + BIN_SIZE_2[1] / 2, FLOOR + 0.1)
 TARGET_CENTRE_2 = (BIN2_2[0] + BIN_SIZE_2[0] / 4, BIN2_2[1] + BIN_SIZE_2[1] / 4)
 CAN_QPOS = slice(panda.NQ_ROBOT, panda.NQ_ROBOT + 7)
+R_REACH_MAX = 0.6  # robosuite: success needs r_reach = 1 - tanh(10 * |eef - can|) below this
+RELEASE_DIST = float(np.arctanh(1.0 - R_REACH_MAX) / 10.0)  # = 0.0424 m, the eef-can distance it takes
 
 
 def _bin_walls(name, cx, cy):
@@ -107,9 +112,16 @@ class Can(task.ArmTask):
   def can_pose(self, data: mjx.Data):
     return data.qpos[CAN_QPOS][:3], data.qpos[CAN_QPOS][3:]
 
-  def success(self, data: mjx.Data) -> jax.Array:
+  def in_target_bin(self, data: mjx.Data) -> jax.Array:
+    """robosuite's `not not_in_bin(can_pos, 3)`: the can's centre inside its quadrant of bin2."""
     pos_3 = self.can_pose(data)[0]
     return jnp.all(pos_3 > jnp.array(TARGET_LO_3)) & jnp.all(pos_3 < jnp.array(TARGET_HI_3))
+
+  def success(self, data: mjx.Data) -> jax.Array:
+    """robosuite's _check_success: in the target bin and r_reach = 1 - tanh(10 d) < 0.6, d = |eef - can|
+    (the can's body position is its freejoint's position)."""
+    dist = jnp.linalg.norm(self.eef_pose(data)[0] - self.can_pose(data)[0])
+    return self.in_target_bin(data) & (1.0 - jnp.tanh(10.0 * dist) < R_REACH_MAX)
 
   def object_obs(self, data: mjx.Data, eef_pos_3, eef_mat_3x3) -> jax.Array:
     pos_3, quat_wxyz = self.can_pose(data)

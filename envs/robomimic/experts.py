@@ -90,13 +90,18 @@ def lift_act(obs, es, key):
 
 
 # -- Can -------------------------------------------------------------------------------------------
-C_APPROACH, C_DESCEND, C_GRASP, C_LIFT, C_CARRY, C_LOWER = range(6)
+C_APPROACH, C_DESCEND, C_GRASP, C_LIFT, C_CARRY, C_LOWER, C_RELEASE, C_RETREAT = range(8)
 CARRY_Z = 1.02
 # Where the can is put down: inside its quadrant (x in (0.1, 0.295), y in (0.28, 0.525)) on the side nearer
 # the arm; the quadrant's far corner is at the edge of the Panda's reach with the gripper pointing down.
 DROP_XY = (0.145, 0.34)
 GRASP_XY_TOL = 0.004  # close the gripper once the eef is this close (xy) to the can's axis
 NOISE_AT_GRASP = 0.3  # action-noise scale while descending onto the can and closing
+# Success (robosuite's) needs the eef more than can.RELEASE_DIST (4.24 cm) from the can, and the pinch
+# holds it 1-2 cm from the can's centre: once the can is down the expert opens the gripper where it is,
+# then, with the fingers clear of the can's side, rises straight up (as a human demonstrator backs off).
+RELEASE_OPEN = 0.075  # finger gap (robot0_gripper_qpos[0] - [1], 0.08 fully open) at which it rises
+RELEASE_MAX_STEPS = 12  # ... or after this many steps of opening (the command opens fully in 8)
 
 
 def can_init(key):
@@ -111,7 +116,7 @@ def can_init(key):
     "hover": u(ks[0], 0.08, 0.12), "gain": u(ks[1], 0.6, 1.4), "depth": u(ks[2], 0.010, 0.018),
     "squeeze": jax.random.randint(ks[3], (), 6, 12), "yaw": u(ks[4], -0.6, 0.6),
     "noise": u(ks[5], 0.0, 0.15), "carry_z": u(ks[6], CARRY_Z - 0.02, CARRY_Z + 0.04),
-    "drop_xy": u(ks[7], -0.015, 0.015, (2,)), "grasp_pos": jnp.zeros(3),
+    "drop_xy": u(ks[7], -0.015, 0.015, (2,)), "grasp_pos": jnp.zeros(3), "release_pos": jnp.zeros(3),
   }
 
 
@@ -129,23 +134,33 @@ def can_act(obs, es, key):
     jnp.concatenate([es["grasp_pos"][:2], es["carry_z"][None]]),
     jnp.concatenate([drop_xy, es["carry_z"][None]]),
     jnp.concatenate([drop_xy, (can_task.FLOOR + can_task.CAN_HALF_HEIGHT - 0.005 + es["depth"])[None]]),
+    es["release_pos"],  # open the gripper where the can was put down
+    jnp.concatenate([es["release_pos"][:2], es["carry_z"][None]]),  # then straight up
   ]
-  target_3 = jnp.select([phase == i for i in range(5)], targets[:5], targets[5])
+  target_3 = jnp.select([phase == i for i in range(C_RETREAT)], targets[:C_RETREAT], targets[C_RETREAT])
   action_6, rot_err = pose_action(eef_pos_3, eef_quat, target_3, target_mat, es["gain"], es["gain"])
   # less noise while the fingers close: the pads are 17 mm wide, and a can pinched off their centre line
-  # (as the 8 mm tolerance and full noise left it) slipped out of the pinch during the carry
-  noise = es["noise"] * jnp.where((phase == C_DESCEND) | (phase == C_GRASP), NOISE_AT_GRASP, 1.0)
+  # (as the 8 mm tolerance and full noise left it) slipped out of the pinch during the carry; and while the
+  # open fingers (7 mm clear of the can's side each) let go and rise past it
+  noise = es["noise"] * jnp.where((phase == C_DESCEND) | (phase == C_GRASP) | (phase >= C_RELEASE),
+                                  NOISE_AT_GRASP, 1.0)
   action_6 = jnp.clip(action_6 + noise * jax.random.normal(key, (6,)), -1.0, 1.0)
-  grip = jnp.where(phase >= C_GRASP, 1.0, -1.0)
+  grip = jnp.where((phase >= C_GRASP) & (phase < C_RELEASE), 1.0, -1.0)
   err_3 = target_3 - eef_pos_3
   dist, xy_dist = jnp.linalg.norm(err_3), jnp.linalg.norm(err_3[:2])
+  gap = obs["robot0_gripper_qpos"][0] - obs["robot0_gripper_qpos"][1]
   advance = jnp.select(
-    [phase == C_APPROACH, phase == C_DESCEND, phase == C_GRASP, phase == C_LIFT, phase == C_CARRY],
+    [phase == C_APPROACH, phase == C_DESCEND, phase == C_GRASP, phase == C_LIFT, phase == C_CARRY,
+     phase == C_LOWER, phase == C_RELEASE],
     [(dist < 0.02) & (rot_err < 0.1), (xy_dist < GRASP_XY_TOL) & (dist < 0.01), timer >= es["squeeze"],
-     eef_pos_3[2] > es["carry_z"] - 0.03, xy_dist < 0.025], False)
-  es = dict(es, phase=jnp.minimum(phase + advance.astype(jnp.int32), C_LOWER),
+     eef_pos_3[2] > es["carry_z"] - 0.03, xy_dist < 0.025,
+     # down: at the target (the can on the floor), or the can within 5 mm of resting on it
+     (dist < 0.01) | (can_3[2] < can_task.FLOOR + can_task.CAN_HALF_HEIGHT + 0.005),
+     (gap > RELEASE_OPEN) | (timer >= RELEASE_MAX_STEPS)], False)
+  es = dict(es, phase=jnp.minimum(phase + advance.astype(jnp.int32), C_RETREAT),
             timer=jnp.where(advance, 0, timer + 1),
-            grasp_pos=jnp.where((phase == C_DESCEND) & advance, eef_pos_3, es["grasp_pos"]))
+            grasp_pos=jnp.where((phase == C_DESCEND) & advance, eef_pos_3, es["grasp_pos"]),
+            release_pos=jnp.where((phase == C_LOWER) & advance, eef_pos_3, es["release_pos"]))
   return jnp.concatenate([action_6, grip[None]]), es
 
 

@@ -79,8 +79,10 @@ def test_optimiser_and_ema_scalars_in_one_graph_equal_a_separate_run():
     losses.append(float(metrics["loss"]))
   np.testing.assert_allclose(loss_KxC[1], losses, rtol=1e-5)
   model_1 = _without_key_bias(jax.tree.map(lambda x: x[1], params_K))
+  # atol: float32 rounding of the vmapped graph (the causal mask's softmax fuses differently), 2.7e-6 at
+  # most; the other variant's lr / decay / EMA values move them by up to 4.5e-3
   chex.assert_trees_all_close(model_1, _without_key_bias(train.eval_params(tr_changed.cfg, state)),
-                              rtol=1e-5, atol=1e-6)
+                              rtol=1e-5, atol=1e-5)
   assert not np.allclose(loss_KxC[0], loss_KxC[1])  # the defaults (variant 0) train differently
 
 

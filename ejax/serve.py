@@ -66,7 +66,7 @@ def make_call(pol: policy_lib.Policy, unflatten: Callable | None = None) -> Call
 def compile_actor(pol: policy_lib.Policy, params, key: jax.Array, obs_example, weights: str = "args"
                   ) -> Actor:
   """An ``Actor`` compiled for ``obs_example``'s shape and dtype (a (B, To, O) array, or the image dict);
-  another shape later is an error (``chex.assert_max_traces``), not a silent recompile.
+  another shape later is a ValueError naming both shapes, not a silent recompile in the control loop.
 
   ``weights``: how the cast parameters reach the call. ``args``: as a pytree argument; ``flat``: as one
   buffer sliced inside the call; ``const``: closed over, so the call takes only (obs, key)."""

@@ -1,6 +1,7 @@
 """PushT from low-dimensional state (9 keypoints + agent position, 20 numbers), Energy Policy.
 
-Data: Diffusion Policy's 206 human demonstrations, first 90 episodes for training as DP does.
+Data: Diffusion Policy's 206 human demonstrations, 90 episodes for training, drawn as DP does (2% held
+out for validation, then a random 90 of the rest, seed 42).
 
     python -m ejax.data.download pusht      # DP's pusht.zip into ~/.cache/ejax/data, if not beside the repo
 

@@ -3,7 +3,7 @@
 Diffusion Policy's image recipe: a ResNet-18 with GroupNorm and spatial-softmax keypoints trained from
 scratch, shared by both frames, random 84x84 crops in training and the centre crop in evaluation; the
 frames' features and the agent position form one token per observation step. Data: the recorded
-frames (`img`) of DP's 206 human demonstrations, first 90 episodes for training. Evaluation renders
+frames (`img`) of DP's 206 human demonstrations, 90 of them for training (DP's split). Evaluation renders
 the frames inside the graph (`envs/pusht/raster.py`, env `pusht_image`), so rendering, encoder, policy
 and physics of every episode run in one compiled program.
 

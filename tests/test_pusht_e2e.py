@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from ejax import config, evaluate, train, train_eval
+from ejax import config, evaluate, policy, serve, train, train_eval
 
 EPISODES, MAX_STEPS = 128, 200
 
@@ -102,3 +102,20 @@ def test_evaluate_cli_sweeps_checkpoints_and_noise_scales_in_one_graph(trained, 
   assert rows[0]["max_reward"] == rows[2]["max_reward"]  # same checkpoint, same scale, same episodes
   assert "4 variant(s) x 8 episodes in one graph" in capsys.readouterr().out
   assert evaluate.main(["--ckpt", str(tmp_path / "none")]) == 2
+
+
+def test_a_checkpoint_served_for_a_control_loop(trained):
+  """README's robot path: policy.load(run) -> serve.compile_actor -> actor.act, env units in and out, the
+  same chunk as the policy's own sampler with the actor's key schedule."""
+  _, _, _, workdir = trained
+  pol, params, _ = policy.load(workdir)
+  env = evaluate.make_env(config.load("pusht:smoke"))
+  state = env.reset_to(jnp.asarray(evaluate.initial_states(1, 100000)[0]))
+  obs_1x2xO = jnp.broadcast_to(pol.obs_vector(jax.tree.map(lambda x: x[None], state.obs)),
+                               (1, pol.obs_horizon, 20))
+  actor = serve.compile_actor(pol, params, jax.random.key(5), obs_1x2xO, weights="const")
+  chunk, actor = actor.act(np.asarray(obs_1x2xO))  # from host memory, as a robot's loop hands it over
+  want = pol.sample_chunk(params, obs_1x2xO, jax.random.split(jax.random.key(5))[1])[0]
+  np.testing.assert_allclose(chunk, want, atol=2e-3)
+  assert chunk.shape == (1, pol.horizon, 2) and np.all((-50 < chunk) & (chunk < 562))  # px, the workspace
+  assert pol.executed(chunk).shape == (1, pol.n_action_steps, 2)

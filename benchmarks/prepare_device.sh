@@ -3,14 +3,17 @@
 #   .whl/     MuJoCo + MJX 3.17 and the small packages the GPU image lacks, as Python 3.12 wheels (~44 MiB)
 #   .devdata/ DP's PushT demonstrations as one Robomimic HDF5 (frames uint8+gzip, keypoints, state; ~16 MiB)
 #   .peerwhl/ gym-pusht and its stack (pymunk, pygame, shapely, gymnasium; ~18 MiB) for the peer benchmark
+#   .whlmin/  .whl without the OpenGL wheels (PyOpenGL, glfw: only the arm tasks' video renderer needs them)
+#   .devlow/  the PushT demonstrations without frames (keypoint, state; ~4 MiB)
+# carry [".whlmin", ".peerwhl", ".devlow"] (~61 MiB) to train low-dim PushT and drive gym-pusht in one call.
 # A call may carry 64 MiB: carry [".whl", ".devdata"] (~60 MiB) for training, [".whl", ".peerwhl"] (~62 MiB)
 # for benchmarks that need no demonstrations (latency, evaluation throughput, the gym-pusht peer). Idempotent.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY="${PYTHON:-.venv/bin/python}"
 ZARR="${EJAX_PUSHT_ZARR:-../shared/data/pusht/pusht_cchi_v7_replay.zarr}"
-for d in /.whl/ /.devdata/ /.peerwhl/; do grep -qxF "$d" .git/info/exclude || echo "$d" >> .git/info/exclude; done
-mkdir -p .whl .devdata .peerwhl
+for d in /.whl/ /.devdata/ /.peerwhl/ /.whlmin/ /.devlow/; do grep -qxF "$d" .git/info/exclude || echo "$d" >> .git/info/exclude; done
+mkdir -p .whl .devdata .peerwhl .whlmin .devlow
 for pkg in mujoco==3.17.0 mujoco-mjx==3.17.0 ml_collections==1.1.0 tensorboardX==2.6.5 mcap==1.6.0 \
            trimesh==5.2.5 glfw==2.11.1 PyOpenGL==3.1.10 websockets==17.4 lz4==4.4.5 zstandard==0.26.0; do
   python3 -m pip download -q --no-deps --only-binary=:all: --python-version 3.12 --implementation cp \
@@ -25,4 +28,9 @@ for pkg in gym-pusht==0.1.8 pymunk==6.11.1 pygame==2.6.1 shapely==2.2.0 gymnasiu
 done
 [ -f .devdata/pusht.hdf5 ] || "$PY" -m ejax.data.convert "$ZARR" .devdata/pusht.hdf5 \
   --obs-keys img keypoint state --no-progress
-du -sh .whl .devdata .peerwhl
+for w in .whl/*.whl; do
+  case "$(basename "$w")" in pyopengl-*|glfw-*) ;; *) ln -f "$w" .whlmin/ ;; esac
+done
+[ -f .devlow/pusht_lowdim.hdf5 ] || "$PY" -m ejax.data.convert "$ZARR" .devlow/pusht_lowdim.hdf5 \
+  --obs-keys keypoint state --no-progress
+du -sh .whl .devdata .peerwhl .whlmin .devlow

@@ -33,11 +33,24 @@ def trace_file(out_dir: str | pathlib.Path) -> pathlib.Path:
   return files[-1]
 
 
+# What an XLA:GPU kernel is, from its name: first match wins (cuBLAS's nvjet/cutlass kernels and XLA's
+# Triton gemm fusions are matrix products; "input_*" fusions are reductions, "loop_*" elementwise).
+KINDS = (("matmul", ("gemm", "nvjet", "cutlass", "cublas", "xmma", "dot")), ("softmax", ("softmax",)),
+         ("reduce", ("reduce",)), ("copy", ("memcpy", "copy", "transpose", "concatenate", "slice")),
+         ("convert", ("convert",)), ("elementwise", ("loop_", "fusion", "multiply", "add")))
+
+
+def kind_of(name: str) -> str:
+  """The ``KINDS`` label of a kernel name, "other" if none matches."""
+  low = name.lower()
+  return next((kind for kind, keys in KINDS if any(k in low for k in keys)), "other")
+
+
 def top_ops(path: str | pathlib.Path, k: int = 15) -> tuple[list[dict], dict]:
   """(rows, totals) of a Perfetto trace: rows = the ``k`` op names with the most summed time on the device
   timelines (host's if there is no device), each {name, process, total_us, count, share}; totals =
   {"timeline": "device" | "host", "total_us": all ops' time there, "count": how many ops ran there,
-  "span_us": first start to last end}."""
+  "span_us": first start to last end, "by_kind": {kind: share of total_us} over every op (``kind_of``)}."""
   events = json.load(gzip.open(path, "rt"))
   events = events["traceEvents"] if isinstance(events, dict) else events
   names = {e["pid"]: e.get("args", {}).get("name", "") for e in events
@@ -54,14 +67,19 @@ def top_ops(path: str | pathlib.Path, k: int = 15) -> tuple[list[dict], dict]:
   rows = [{"name": n, "process": proc, "total_us": us, "count": counts[(n, proc)],
            "share": us / total if total else 0.0} for (n, proc), us in sums.most_common(k)]
   span = (max(e["ts"] + e["dur"] for e in chosen) - min(e["ts"] for e in chosen)) if chosen else 0.0
-  return rows, {"timeline": timeline, "total_us": total, "count": len(chosen), "span_us": float(span)}
+  kinds = collections.Counter()
+  for (name, _), us in sums.items():
+    kinds[kind_of(name)] += us
+  by_kind = {kind: us / total for kind, us in kinds.most_common()} if total else {}
+  return rows, {"timeline": timeline, "total_us": total, "count": len(chosen), "span_us": float(span),
+                "by_kind": by_kind}
 
 
 def profile(fn: Callable[[], object], calls: int, out_dir: str | pathlib.Path, k: int = 15) -> dict:
   """Trace ``calls`` calls of ``fn`` (already compiled and warm) and reduce the trace (``top_ops``).
 
   Returns {"top": rows, "timeline", "op_us_per_call", "ops_per_call", "wall_us_per_call", "busy",
-  "trace": path};
+  "by_kind", "trace": path};
   ``busy`` = summed op time / wall time (on the host timeline ops nest, so it can exceed 1 there)."""
   out_dir = pathlib.Path(out_dir)
   out_dir.mkdir(parents=True, exist_ok=True)
@@ -75,13 +93,15 @@ def profile(fn: Callable[[], object], calls: int, out_dir: str | pathlib.Path, k
   wall_us = wall * 1e6 / calls
   op_us = totals["total_us"] / calls
   return {"top": rows, "timeline": totals["timeline"], "op_us_per_call": op_us,
-          "ops_per_call": totals["count"] / calls, "wall_us_per_call": wall_us,
+          "ops_per_call": totals["count"] / calls, "wall_us_per_call": wall_us, "by_kind": totals["by_kind"],
           "busy": op_us / wall_us if wall_us else 0.0, "trace": str(path)}
 
 
 def format_top(prof: dict, n: int = 10) -> str:
   lines = [f"{prof['timeline']} timeline: {prof['ops_per_call']:.0f} ops, {prof['op_us_per_call']:.0f} us "
-           f"per call over {prof['wall_us_per_call']:.0f} us wall (busy {prof['busy']:.2f})"]
+           f"per call over {prof['wall_us_per_call']:.0f} us wall (busy {prof['busy']:.2f})",
+           "  by kind: " + ", ".join(f"{kind} {100 * share:.0f}%"
+                                     for kind, share in prof.get("by_kind", {}).items())]
   for r in prof["top"][:n]:
     lines.append(f"  {100 * r['share']:5.1f}%  {r['total_us']:10.0f} us  x{r['count']:<5d} {r['name'][:90]}")
   return "\n".join(lines)

@@ -26,7 +26,8 @@ def test_top_ops_sums_the_device_timeline_by_op(tmp_path):
   rows, totals = profiling.top_ops(path, k=5)
   assert [(r["name"], r["total_us"], r["count"]) for r in rows] == [("gemm", 400.0, 2), ("fusion.3", 50.0, 1)]
   assert rows[0]["share"] == pytest.approx(400 / 450) and rows[0]["process"] == "/device:GPU:0"
-  assert totals == {"timeline": "device", "total_us": 450.0, "count": 3, "span_us": 490.0}
+  assert totals == {"timeline": "device", "total_us": 450.0, "count": 3, "span_us": 490.0,
+                    "by_kind": {"matmul": pytest.approx(400 / 450), "elementwise": pytest.approx(50 / 450)}}
   rows, totals = profiling.top_ops(path, k=1)
   assert len(rows) == 1 and totals["total_us"] == 450.0  # the total counts every op, not just the top k
 
@@ -38,6 +39,16 @@ def test_profile_captures_a_trace_of_the_calls(tmp_path):
   prof = profiling.profile(lambda: f(x).block_until_ready(), 3, tmp_path / "prof")
   assert prof["trace"].endswith(".trace.json.gz") and prof["top"] and prof["wall_us_per_call"] > 0
   assert prof["timeline"] in ("host", "device") and prof["op_us_per_call"] > 0
-  assert profiling.format_top(prof).count("\n") == min(len(prof["top"]), 10)
+  assert profiling.format_top(prof).count("\n") == min(len(prof["top"]), 10) + 1
+  assert sum(prof["by_kind"].values()) == pytest.approx(1.0)
   with pytest.raises(FileNotFoundError, match="no \\*.trace.json.gz"):
     profiling.trace_file(tmp_path / "empty")
+
+
+def test_kernel_kinds_from_xla_gpu_names():
+  names = {"nvjet_sm90_tst_128x128_64x6_2x1_v_bz_TNT": "matmul", "gemm_fusion_dot_7": "matmul",
+           "triton_softmax_30": "softmax", "input_reduce_fusion_20": "reduce", "memcpy32_post": "copy",
+           "input_transpose_fusion_67": "copy", "loop_convert_fusion_15": "convert",
+           "loop_multiply_fusion_11": "elementwise", "wrapped_convert_5": "convert",
+           "rng_bit_generator": "other"}
+  assert {n: profiling.kind_of(n) for n in names} == names

@@ -16,13 +16,13 @@ import datetime
 import json
 import pathlib
 import platform
-import subprocess
 import time
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ejax import report
 from envs.pusht import env as pusht_env
 
 
@@ -81,14 +81,6 @@ def bench_one(env: pusht_env.PushT, num_envs: int, n_steps: int, repeats: int, c
   }
 
 
-def _commit() -> str:
-  try:
-    return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                          check=True).stdout.strip()
-  except (OSError, subprocess.CalledProcessError):
-    return "unknown"
-
-
 def main(argv=None) -> list[dict]:
   parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
   parser.add_argument("--num-envs", type=int, nargs="+", default=[4096, 16384, 65536])
@@ -108,7 +100,7 @@ def main(argv=None) -> list[dict]:
   env = pusht_env.PushT(**env_kwargs)
   header = {
     "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-    "commit": _commit(),
+    "commit": report.git_commit(),  # EJAX_COMMIT where the tree travels without .git
     "device": str(jax.devices()[0].device_kind),
     "backend": jax.default_backend(),
     "jax": jax.__version__,

@@ -11,6 +11,7 @@ import pytest
 from mcap.reader import make_reader
 
 from ejax import config, evaluate, policy, serve, train, train_eval
+from envs.pusht import geometry
 
 EPISODES, MAX_STEPS = 128, 200
 
@@ -109,10 +110,10 @@ def test_a_checkpoint_served_for_a_control_loop(trained):
   same chunk as the policy's own sampler with the actor's key schedule."""
   _, _, _, workdir = trained
   pol, params, _ = policy.load(workdir)
-  env = evaluate.make_env(config.load("pusht:smoke"))
-  state = env.reset_to(jnp.asarray(evaluate.initial_states(1, 100000)[0]))
-  obs_1x2xO = jnp.broadcast_to(pol.obs_vector(jax.tree.map(lambda x: x[None], state.obs)),
-                               (1, pol.obs_horizon, 20))
+  agent_x, agent_y, *block_pose = evaluate.initial_states(1, 100000)[0]  # test seed 100000's reset state
+  obs_O = jnp.concatenate([geometry.keypoints(jnp.asarray(block_pose)).reshape(-1),
+                           jnp.asarray([agent_x, agent_y])])          # DP's 9 keypoints + agent position
+  obs_1x2xO = jnp.broadcast_to(obs_O, (1, pol.obs_horizon, 20))
   actor = serve.compile_actor(pol, params, jax.random.key(5), obs_1x2xO, weights="const")
   chunk, actor = actor.act(np.asarray(obs_1x2xO))  # from host memory, as a robot's loop hands it over
   want = pol.sample_chunk(params, obs_1x2xO, jax.random.split(jax.random.key(5))[1])[0]

@@ -108,12 +108,14 @@ def main(argv=None) -> int:
           f"{[round(float(x), 4) for x in final]}", flush=True)
   if not trained:
     raise SystemExit("no group trained inside the budget")
+  trained_by_name, overrides_of = {t.name: t for t in trained}, {n: o for n, o, _ in groups}
   for name, src, overrides in args.reeval:
-    if src in {t.name for t in trained}:
-      trained.append(reevaluated(next(t for t in trained if t.name == src), name, shlex.split(overrides)))
-      groups.append((name, next(o for n, o, _ in groups if n == src) + shlex.split(overrides), {}))
-    else:
+    if src not in trained_by_name:
       skipped.append(name)
+      continue
+    extra = shlex.split(overrides)
+    trained.append(reevaluated(trained_by_name[src], name, extra))
+    groups.append((name, overrides_of[src] + extra, {}))
   results, _, timing = sweep.evaluate_groups(trained, args.episodes, jax.random.key(0))
   rows = sweep.table(trained, results)
   by_name = {g.name: g for g in trained}

@@ -35,17 +35,22 @@ def latency_of(what: str, want: tuple, latency_rows: list[dict], variant: str) -
   return {"latency_median_ms": match[0]["median_ms"], "latency_p99_ms": match[0]["p99_ms"]}
 
 
+def _row(run: str, label: str, want: tuple, params: int, episodes: int, score: float, success: float,
+         success_ci95, latency: dict, device, commit) -> dict:
+  return {"run": run, "label": label, "head": want[0], "sampler": want[1], "compute_dtype": want[2],
+          "params": params, "episodes": episodes, "score": score, "success": success,
+          "success_ci95": success_ci95, **latency, "device": device, "commit": commit}
+
+
 def row_for(run_dir: pathlib.Path, latency_rows: list[dict], variant: str = "actor") -> dict:
   report = json.loads((run_dir / "report.json").read_text())
   model = json.loads((run_dir / "config.json").read_text())["model"]
   want = (model["head"], policy_net.sampler_name(model), model["compute_dtype"])
   final = report["final_eval"]
-  return {"run": str(run_dir), "label": run_dir.name, "head": want[0], "sampler": want[1],
-          "compute_dtype": want[2],
-          "params": report["params"], "episodes": final["episodes"], "score": final["score"],
-          "success": final["success"]["mean"], "success_ci95": final["success"]["ci95"],
-          **latency_of(str(run_dir), want, latency_rows, variant),
-          "device": report.get("device"), "commit": report.get("commit")}
+  return _row(str(run_dir), run_dir.name, want, report["params"], final["episodes"], final["score"],
+              final["success"]["mean"], final["success"]["ci95"],
+              latency_of(str(run_dir), want, latency_rows, variant), report.get("device"),
+              report.get("commit"))
 
 
 def rows_for_groups(path: pathlib.Path, latency_rows: list[dict], variant: str = "actor") -> list[dict]:
@@ -54,12 +59,10 @@ def rows_for_groups(path: pathlib.Path, latency_rows: list[dict], variant: str =
   out = []
   for g in record["rows"]:
     want = (g["head"], g["sampler"], g["compute_dtype"])
-    out.append({"run": f"{path}:{g['label']}", "label": g["label"], "head": want[0], "sampler": want[1],
-                "compute_dtype": want[2],
-                "params": g["params"], "episodes": g["episodes"] * len(g["seeds"]), "score": g["max_reward"],
-                "success": g["success"], "success_ci95": g["success_pooled_ci95"],
-                **latency_of(g["label"], want, latency_rows, variant),
-                "device": record.get("device"), "commit": record.get("commit")})
+    out.append(_row(f"{path}:{g['label']}", g["label"], want, g["params"], g["episodes"] * len(g["seeds"]),
+                    g["max_reward"], g["success"], g["success_pooled_ci95"],
+                    latency_of(g["label"], want, latency_rows, variant), record.get("device"),
+                    record.get("commit")))
   return out
 
 

@@ -15,6 +15,7 @@ busy fraction (at batch 1 a low one means the call waits on launches, not on ari
 from __future__ import annotations
 
 import argparse
+import functools
 import os
 import pathlib
 import sys
@@ -47,8 +48,14 @@ def timed(fn, args_list, warmup: int = 50) -> np.ndarray:
   return times
 
 
-def measure(cfg, calls: int, variant: str = "jit", profile_dir: pathlib.Path | None = None) -> dict:
-  """One row: a batch-1 history (frames too for an image policy) -> one 16-action chunk.
+def _stats(times: np.ndarray) -> dict:
+  return {"calls": len(times), "median_ms": float(np.median(times) * 1e3),
+          "p99_ms": float(np.quantile(times, 0.99) * 1e3), "xla_flags": os.environ.get("XLA_FLAGS", "")}
+
+
+def measure(cfg, calls: int, variants=("jit",), profile_dir: pathlib.Path | None = None) -> list[dict]:
+  """One row per variant: a batch-1 history (frames too for an image policy) -> one 16-action chunk, the
+  env, policy and random weights built once for all of them.
 
   ``jit``: the network's jitted sampler on a normalised history, fp32 params, a fresh key per call (keys
   split beforehand, outside the timing). ``actor`` / ``actor_flat`` / ``actor_const``:
@@ -60,47 +67,56 @@ def measure(cfg, calls: int, variant: str = "jit", profile_dir: pathlib.Path | N
   pol, params = policy.untrained(cfg, env, jax.random.key(0))
   net, action_dim = pol.net, pol.net.action_dim
   obs_dim = int(pol.stats["obs"]["scale"].shape[0])
-  obs = jax.tree.map(lambda z: jax.random.uniform(jax.random.key(1), z.shape),
-                     policy_net.example_obs(net, obs_dim))
-  if variant == "jit":
-    sample = jax.jit(policy_net.make_sampler(net, cfg.model.noise_dist), static_argnums=3)
-    keys = list(jax.random.split(jax.random.key(2), calls))
-    fn, args_list = (lambda k: sample(params, obs, k, 1)), [(k,) for k in keys]
-  else:
-    if isinstance(obs, dict):  # the actor takes env units: uint8 frames at the env's resolution
-      obs = dict(obs, image=jnp.zeros((1, net.obs_horizon, *env.observation_shapes[pol.image_key]),
-                                       jnp.uint8))
-    mode = {"actor_flat": "flat", "actor_const": "const"}.get(variant, "args")
-    actor = serve.compile_actor(pol, params, jax.random.key(2), obs, weights=mode)
-    state = {"actor": actor}
-
-    def fn(o):
-      chunk, state["actor"] = state["actor"].act(o)
-      return chunk if variant != "host" else np.asarray(chunk)
-    o = jax.tree.map(np.asarray, obs) if variant == "host" else obs
-    args_list = [(o,)] * calls
-  times = timed(fn, args_list)
+  net_obs = jax.tree.map(lambda z: jax.random.uniform(jax.random.key(1), z.shape),
+                         policy_net.example_obs(net, obs_dim))
+  env_obs = net_obs  # the actor takes env units: for an image policy uint8 frames at the env's resolution
+  if isinstance(net_obs, dict):
+    env_obs = dict(net_obs, image=jnp.zeros((1, net.obs_horizon, *env.observation_shapes[pol.image_key]),
+                                            jnp.uint8))
   sampler = policy_net.sampler_name(cfg.model)
-  prof = None
-  if profile_dir is not None:
-    prof = profiling.profile(lambda: jax.block_until_ready(fn(*args_list[0])), 20,
-                             profile_dir / f"{cfg.model.head}-{sampler}-{cfg.model.compute_dtype}-{variant}")
-    print(profiling.format_top(prof), flush=True)
-  return {"profile": prof, "head": cfg.model.head, "sampler": sampler, "variant": variant,
-          "compute_dtype": cfg.model.compute_dtype, "xla_flags": os.environ.get("XLA_FLAGS", ""),
-          "params": policy_net.count_params(params), "calls": calls,
-          "median_ms": float(np.median(times) * 1e3), "p99_ms": float(np.quantile(times, 0.99) * 1e3),
-          "chunk": [cfg.data.horizon, action_dim], "executable_actions": cfg.data.n_action_steps}
+  rows = []
+  for variant in variants:
+    fn, args_list = _call(variant, cfg, pol, params, net_obs, env_obs, calls)
+    times = timed(fn, args_list)
+    prof = None
+    if profile_dir is not None:
+      name = f"{cfg.model.head}-{sampler}-{cfg.model.compute_dtype}-{variant}"
+      prof = profiling.profile(functools.partial(_call_once, fn, args_list[0]), 20, profile_dir / name)
+      print(profiling.format_top(prof), flush=True)
+    rows.append({"profile": prof, "head": cfg.model.head, "sampler": sampler, "variant": variant,
+                 "compute_dtype": cfg.model.compute_dtype, "params": policy_net.count_params(params),
+                 **_stats(times), "chunk": [cfg.data.horizon, action_dim],
+                 "executable_actions": cfg.data.n_action_steps})
+  return rows
+
+
+def _call_once(fn, args):
+  return jax.block_until_ready(fn(*args))
+
+
+def _call(variant: str, cfg, pol, params, net_obs, env_obs, calls: int):
+  """(fn, per-call argument tuples) of one ``measure`` variant."""
+  if variant == "jit":
+    sample = jax.jit(policy_net.make_sampler(pol.net, cfg.model.noise_dist), static_argnums=3)
+    keys = list(jax.random.split(jax.random.key(2), calls))
+    return (lambda k: sample(params, net_obs, k, 1)), [(k,) for k in keys]
+  mode = {"actor_flat": "flat", "actor_const": "const"}.get(variant, "args")
+  state = {"actor": serve.compile_actor(pol, params, jax.random.key(2), env_obs, weights=mode)}
+  host = variant == "host"
+
+  def fn(o):
+    chunk, state["actor"] = state["actor"].act(o)
+    return np.asarray(chunk) if host else chunk
+
+  return fn, [(jax.tree.map(np.asarray, env_obs) if host else env_obs,)] * calls
 
 
 def floor(calls: int) -> dict:
   """The launch floor: one jitted elementwise op on a (1, 2, 20) array, blocked on."""
   x = jnp.ones((1, 2, 20))
   fn = jax.jit(lambda z: z * 2.0)
-  times = timed(fn, [(x,)] * calls)
-  return {"head": "none", "sampler": "floor", "variant": "floor", "compute_dtype": "float32",
-          "xla_flags": os.environ.get("XLA_FLAGS", ""), "params": 0, "calls": calls,
-          "median_ms": float(np.median(times) * 1e3), "p99_ms": float(np.quantile(times, 0.99) * 1e3)}
+  return {"head": "none", "sampler": "floor", "variant": "floor", "compute_dtype": "float32", "params": 0,
+          **_stats(timed(fn, [(x,)] * calls))}
 
 
 def main(argv=None) -> int:
@@ -121,11 +137,10 @@ def main(argv=None) -> int:
       for dtype in args.dtypes:
         cfg = config.apply_overrides(config.load(args.exp), args.overrides + [
             f"model.head={head}", f"model.compute_dtype={dtype}", *sampler])
-        for variant in args.variants:
-          rows.append(measure(cfg, args.calls, variant, args.profile))
-          r = rows[-1]
-          print(f"{head:9s} {r['sampler']:9s} {dtype:9s} {variant:10s} {r['params'] / 1e6:6.2f} M params: "
-                f"median {r['median_ms']:.3f} ms, p99 {r['p99_ms']:.3f} ms", flush=True)
+        for r in measure(cfg, args.calls, args.variants, args.profile):
+          rows.append(r)
+          print(f"{head:9s} {r['sampler']:9s} {dtype:9s} {r['variant']:10s} {r['params'] / 1e6:6.2f} M "
+                f"params: median {r['median_ms']:.3f} ms, p99 {r['p99_ms']:.3f} ms", flush=True)
   report.write_benchmark(args.out, rows, "benchmarks/latency.py", sys.argv[1:], batch=1)
   return 0
 

@@ -10,7 +10,8 @@ non-finite failure.
     python -m ejax.evaluate --ckpt runs/pusht-default [--episodes 1000] [--ckpt RUN2 ...]
 
 Several checkpoints of one architecture, and several energy-noise scales (``--noise-scale 0.5 1``), are
-evaluated in one graph: ``vmap`` over stacked (params, noise scale) variants.
+evaluated in one graph: ``vmap`` over stacked (params, noise scale) variants. ``--samples 1 8`` draws K
+chunks per re-plan and runs their medoid (``Policy.chunk``), one graph per K.
 
 Episodes are split over every device (``ejax.sharding``: initial states on the ``data`` axis, params
 replicated; counts padded to a multiple of the device count, the padding's results dropped).
@@ -40,7 +41,7 @@ ActFn = Callable[[object, jax.Array, jax.Array], jax.Array]
 
 def policy_act_fn(pol: policy_lib.Policy) -> ActFn:
   def act(params, obs_hist_NxTxO, key):
-    return pol.executed(pol.sample_chunk(params, obs_hist_NxTxO, key)[0])
+    return pol.executed(pol.chunk(params, obs_hist_NxTxO, key))
   return act
 
 
@@ -146,7 +147,7 @@ def variant_act_fn(pol: policy_lib.Policy) -> ActFn:
   an array, so a sweep over it is a ``vmap`` like a sweep over checkpoints."""
   def act(variant, obs_hist_NxTxO, key):
     scaled = dataclasses.replace(pol, noise_scale=variant["noise_scale"])
-    return scaled.executed(scaled.sample_chunk(variant["params"], obs_hist_NxTxO, key)[0])
+    return scaled.executed(scaled.chunk(variant["params"], obs_hist_NxTxO, key))
   return act
 
 
@@ -205,8 +206,14 @@ def parse_args(argv):
   p.add_argument("--seed", type=int, default=0, help="policy noise seed")
   p.add_argument("--noise-scale", type=float, nargs="+", default=[1.0],
                  help="energy-head noise scales to sweep (each checkpoint x each scale, one graph)")
+  p.add_argument("--samples", type=int, nargs="+", default=None,
+                 help="chunks drawn per re-plan, their medoid run (each K its own graph; default: the "
+                      "config's model.inference_samples)")
   p.add_argument("--out", default=None, help="write the summary JSON here")
-  return p.parse_args(argv)
+  args = p.parse_args(argv)
+  if args.samples and min(args.samples) < 1:
+    p.error(f"--samples takes positive counts, got {args.samples}")
+  return args
 
 
 def main(argv=None) -> int:
@@ -231,23 +238,27 @@ def main(argv=None) -> int:
   episodes = args.episodes or cfg.eval.num_envs
   runs = [(ckpt, rec, scale, params) for ckpt, (_, params, rec) in zip(args.ckpt, loaded)
           for scale in args.noise_scale]
-  per_variant, _, timing = evaluate_params(pol, env, stack([r[3] for r in runs]), episodes,
-                                           jax.random.key(args.seed), cfg.eval.max_steps, args.seed_start,
-                                           noise_scale_K=[r[2] for r in runs])
-  rows = []
-  print(f"{'checkpoint':32s} {'step':>7s} {'noise':>5s} {'score':>7s} {'95% CI':>15s} {'success':>8s} "
-        f"{'95% CI':>15s}")
-  for (ckpt, rec, scale, _), res in zip(runs, per_variant):
-    s = summarize(res)
-    rows.append({"ckpt": ckpt, "step": rec["step"], "noise_scale": scale, **s})
-    ms, ss = s["max_reward"], s["success"]
-    print(f"{ckpt:32s} {rec['step']:7d} {scale:5.2f} {ms['mean']:7.3f} "
-          f"[{ms['ci95'][0]:.3f}, {ms['ci95'][1]:.3f}] {ss['mean']:8.3f} "
-          f"[{ss['ci95'][0]:.3f}, {ss['ci95'][1]:.3f}]")
-  print(f"{len(rows)} variant(s) x {episodes} episodes in one graph: compile {timing['compile_s']:.1f} s, "
-        f"run {timing['run_s']:.2f} s")
+  rows, timings = [], []
+  print(f"{'checkpoint':32s} {'step':>7s} {'noise':>5s} {'K':>3s} {'score':>7s} {'95% CI':>15s} "
+        f"{'success':>8s} {'95% CI':>15s}")
+  for k in args.samples or [pol.inference_samples]:
+    pol_k = dataclasses.replace(pol, inference_samples=k)
+    per_variant, _, timing = evaluate_params(pol_k, env, stack([r[3] for r in runs]), episodes,
+                                             jax.random.key(args.seed), cfg.eval.max_steps, args.seed_start,
+                                             noise_scale_K=[r[2] for r in runs])
+    timings.append(dict(timing, inference_samples=k))
+    for (ckpt, rec, scale, _), res in zip(runs, per_variant):
+      s = summarize(res)
+      rows.append({"ckpt": ckpt, "step": rec["step"], "noise_scale": scale, "inference_samples": k, **s})
+      ms, ss = s["max_reward"], s["success"]
+      print(f"{ckpt:32s} {rec['step']:7d} {scale:5.2f} {k:3d} {ms['mean']:7.3f} "
+            f"[{ms['ci95'][0]:.3f}, {ms['ci95'][1]:.3f}] {ss['mean']:8.3f} "
+            f"[{ss['ci95'][0]:.3f}, {ss['ci95'][1]:.3f}]")
+    print(f"{len(runs)} variant(s) x {episodes} episodes in one graph (K = {k}): compile "
+          f"{timing['compile_s']:.1f} s, run {timing['run_s']:.2f} s")
   if args.out:
-    pathlib.Path(args.out).write_text(json.dumps({"rows": rows, "timing": timing}, indent=2))
+    pathlib.Path(args.out).write_text(json.dumps({"rows": rows, "timing": timings[0], "timings": timings},
+                                                 indent=2))
   return 0
 
 

@@ -4,6 +4,10 @@
 features named by the data config, e.g. PushT's 9 keypoints + agent position, px) to an H-step action
 chunk in env units. Alignment as in Diffusion Policy: the chunk starts at the first of the To
 observation steps, so the actions to execute now are indices To - 1 ... To - 2 + Ta.
+
+``Policy.chunk`` is the one chunk a controller runs: the first sample, or with ``inference_samples`` K > 1
+the medoid of K samples (the chunk with the least summed distance to the others, in normalised units):
+the head runs over K noise draws at once and the transformer still runs once.
 """
 
 from __future__ import annotations
@@ -32,6 +36,7 @@ class Policy:
   n_action_steps: int
   noise_scale: float = 1.0
   image_key: str = ""   # env observation holding the uint8 frame (PushT: "pixels"); "": low-dim policy
+  inference_samples: int = 1  # K chunks drawn per re-plan; K > 1 runs their medoid (``chunk``)
 
   def obs_vector(self, env_obs: dict, batch_ndim: int = 1):
     """Env observation dict (leading batch axes) -> (..., O) features in env units; for an image policy
@@ -56,10 +61,30 @@ class Policy:
     act_n = policy_net.sample(self.net, params, obs_n, key, num_samples, self.noise_dist, self.noise_scale)
     return normalize.unnormalize(act_n, self.stats["action"])
 
+  def chunk(self, params, obs_hist_BxTxO: jax.Array, key: jax.Array) -> jax.Array:
+    """(B, To, O) env units -> the (B, H, A) chunk to run: one sample, or the medoid of
+    ``inference_samples`` samples (chosen in normalised action units, so every dimension counts alike)."""
+    k = self.inference_samples
+    if k == 1:
+      return self.sample_chunk(params, obs_hist_BxTxO, key)[0]
+    chunks_KxBxHxA = self.sample_chunk(params, obs_hist_BxTxO, key, k)
+    pick_B = medoid_index(normalize.normalize(chunks_KxBxHxA, self.stats["action"]))
+    return jnp.take_along_axis(chunks_KxBxHxA, pick_B[None, :, None, None], axis=0)[0]
+
   def executed(self, chunk_BxHxA: jax.Array) -> jax.Array:
     """The Ta actions to run now: (B, Ta, A)."""
     start = self.obs_horizon - 1
     return chunk_BxHxA[:, start:start + self.n_action_steps]
+
+
+def medoid_index(x_KxBx___: jax.Array) -> jax.Array:
+  """(K, B, ...) -> (B,) index of each batch element's medoid: the k minimising the summed Euclidean
+  distance (over the trailing axes) to the other K - 1 samples (ties: the lowest k)."""
+  k, b = x_KxBx___.shape[:2]
+  flat_BxKxF = jnp.moveaxis(x_KxBx___.reshape(k, b, -1), 0, 1).astype(jnp.float32)
+  diff_BxKxKxF = flat_BxKxF[:, :, None] - flat_BxKxF[:, None, :]
+  dist_BxKxK = jnp.sqrt(jnp.sum(diff_BxKxKxF ** 2, axis=-1) + 1e-12)
+  return jnp.argmin(dist_BxKxK.sum(axis=-1), axis=-1)
 
 
 def from_config(cfg: ml_collections.ConfigDict, stats: dict, action_dim: int) -> Policy:
@@ -67,7 +92,8 @@ def from_config(cfg: ml_collections.ConfigDict, stats: dict, action_dim: int) ->
   stats = jax.tree.map(jnp.asarray, stats)
   image_key = cfg.eval.get("image_key", "pixels") if cfg.data.get("image_key", "") else ""
   return Policy(net, tuple(cfg.data.obs_keys), stats, cfg.model.noise_dist, cfg.data.obs_horizon,
-                cfg.data.horizon, cfg.data.n_action_steps, image_key=image_key)
+                cfg.data.horizon, cfg.data.n_action_steps, image_key=image_key,
+                inference_samples=int(cfg.model.get("inference_samples", 1)))
 
 
 def untrained(cfg: ml_collections.ConfigDict, env, key: jax.Array) -> tuple[Policy, dict]:

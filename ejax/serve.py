@@ -58,7 +58,7 @@ def make_call(pol: policy_lib.Policy, unflatten: Callable | None = None) -> Call
   def call(weights, obs_hist_BxTxO, key):
     params = unflatten(weights) if unflatten is not None else weights
     key, sub = jax.random.split(key)
-    return pol.sample_chunk(params, obs_hist_BxTxO, sub)[0], key
+    return pol.chunk(params, obs_hist_BxTxO, sub), key
 
   return call
 

@@ -37,7 +37,8 @@ from ejax.model import policy_net
 # Fields that may change between a run and its resumption.
 # Device layout may change too: a checkpoint restores onto any mesh.
 RESUMABLE_CHANGES = ("train.stop_at_step", "train.time_limit_s", "train.log_every", "train.val_every",
-                     "run.workdir", "train.num_devices", "train.param_sharding", "train.fsdp_min_size")
+                     "run.workdir", "train.num_devices", "train.param_sharding", "train.fsdp_min_size",
+                     "model.inference_samples")
 
 
 @flax.struct.dataclass

@@ -44,6 +44,7 @@ def base_config() -> ml_collections.ConfigDict:
   cfg.model.diffusion_steps = 100     # diffusion head: DDPM training timesteps (DP's PushT configs)
   cfg.model.inference = "ddim"        # diffusion head sampler: ddim | ddpm
   cfg.model.inference_steps = 10      # diffusion head: denoising steps at inference (ddpm: 100 as DP)
+  cfg.model.inference_samples = 1     # chunks drawn per re-plan; > 1 runs their medoid (ejax/policy.py)
   cfg.model.image_crop = ()           # image policies: (h, w) random crop in training, centre crop in eval
   cfg.model.image_features = 64       # ResNet-18 output features per frame
   cfg.model.image_keypoints = 32      # spatial-softmax keypoints

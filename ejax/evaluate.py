@@ -105,7 +105,8 @@ def make_rollout(env, act_fn: ActFn, obs_fn: Callable, obs_horizon: int, n_actio
 
 
 def confidence_interval(x: np.ndarray, z: float = 1.96) -> tuple[float, float]:
-  """95% interval of the mean: Wilson's for 0/1 outcomes, the normal approximation otherwise."""
+  """95% interval of the mean: Wilson's for 0/1 outcomes, the normal approximation otherwise, clipped to
+  [0, 1] when every value lies there (a score or a coverage cannot average below 0)."""
   x = np.asarray(x, np.float64)
   n = len(x)
   m = float(x.mean())
@@ -114,6 +115,8 @@ def confidence_interval(x: np.ndarray, z: float = 1.96) -> tuple[float, float]:
     half = z * math.sqrt(m * (1 - m) / n + z * z / (4 * n * n)) / (1 + z * z / n)
     return centre - half, centre + half
   half = z * float(x.std(ddof=1)) / math.sqrt(n) if n > 1 else float("nan")
+  if x.min() >= 0.0 and x.max() <= 1.0:
+    return max(m - half, 0.0), min(m + half, 1.0)
   return m - half, m + half
 
 

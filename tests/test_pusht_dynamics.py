@@ -88,3 +88,20 @@ def test_one_step_matches_stateless_pymunk(pusht_reference, transitions, mjx_nex
   assert np.median(pos_err) <= 0.05 and np.percentile(pos_err, 95) <= 0.1
   rec_err, _ = fidelity.pose_errors(got, transitions["next_block"])
   assert np.median(rec_err) <= 0.25  # vs the recorded next state (hidden pymunk velocity limits this)
+
+
+def test_wall_squeeze_stays_near_pymunk(pusht_env, pusht_reference):
+  """The pusher drives the block into a wall (the worst of envs.pusht.wall_squeeze's cases before the softer
+  block-wall contacts: MuJoCo threw the block 149 px in one env step, pymunk 36 px). The per-step block
+  displacement stays near pymunk's, on CPU MuJoCo and under MJX."""
+  from envs.pusht import wall_squeeze
+
+  case = wall_squeeze.squeeze_cases()[45]
+  ref = wall_squeeze.pymunk_rollout(pusht_reference.make_env(), case)
+  ref_max = wall_squeeze.displacements(ref["block"]).max()
+  cpu = wall_squeeze.cpu_rollout(pusht_env.mj_model, case)
+  mjx_poses = wall_squeeze.mjx_rollouts(pusht_env.mj_model, [case])[0]
+  assert 30.0 < ref_max < 45.0  # the case is a squeeze in the reference too
+  assert wall_squeeze.displacements(cpu).max() <= 1.6 * ref_max
+  assert wall_squeeze.displacements(mjx_poses).max() <= 1.6 * ref_max
+  np.testing.assert_allclose(mjx_poses[:, :2], cpu[:, :2], atol=0.5)  # float32 MJX vs float64 MuJoCo

@@ -14,6 +14,18 @@
     <!-- Frictionless (condim 1), nearly hard, critically-overdamped contacts. -->
     <geom condim="1" solref="0.02 2.2" solimp="0.9999 0.9999 0.001 0.5 2" friction="0 0 0" margin="0"/>
     <joint damping="0" armature="0"/>
+    <!-- Block-wall contacts (the walls and the T's hull points, which touch nothing else) are softer:
+         impedance 0.99, i.e. constraint regularisation (1 - d) / d = 0.01 instead of 1e-4. When the pusher
+         drives the block into a wall the contact problem is infeasible or a near-singular wedge; nearly hard
+         rows solve it with a huge tangential velocity (the block thrown up to ~150 px in one env step), where
+         pymunk's 10 Gauss-Seidel iterations give way into the wall instead. 0.99 brings the squeeze back to
+         pymunk's per-step displacement (envs/pusht/wall_squeeze.py, FIDELITY.md "Wall squeeze"). -->
+    <default class="wall_contact">
+      <geom solimp="0.99 0.99 0.001 0.5 2"/>
+      <default class="hull">
+        <geom type="sphere" size="0.001" contype="8" conaffinity="4"/>
+      </default>
+    </default>
   </default>
   <worldbody>
     <!-- Walls: the reference's segments at 5 and 506 with radius 2 -> inner faces at 7 and 504. The block
@@ -24,10 +36,10 @@
          hull points (contype 8), never the agent (contype 2), as in pymunk where a kinematic body never
          collides with static ones. -->
     <body name="wall_x" mocap="true" pos="7 0 0" zaxis="1 0 0">
-      <geom name="wall_x" type="plane" size="0 0 1" contype="4" conaffinity="8"/>
+      <geom name="wall_x" class="wall_contact" type="plane" size="0 0 1" contype="4" conaffinity="8"/>
     </body>
     <body name="wall_y" mocap="true" pos="0 7 0" zaxis="0 1 0">
-      <geom name="wall_y" type="plane" size="0 0 1" contype="4" conaffinity="8"/>
+      <geom name="wall_y" class="wall_contact" type="plane" size="0 0 1" contype="4" conaffinity="8"/>
     </body>
 
     <body name="agent">
@@ -48,13 +60,14 @@
       <geom name="bar" type="box" size="60 15 40" pos="0 -30 0" contype="1" conaffinity="2"/>
       <geom name="stem" type="box" size="15 45 40" pos="0 30 0" contype="1" conaffinity="2"/>
       <!-- The T's convex hull corners: a plane only ever touches the hull, so these six points (one contact
-           each against a wall, where a box would give four) carry all block-wall contacts. -->
-      <geom name="hull0" type="sphere" size="0.001" pos="-60 -45 0" contype="8" conaffinity="4"/>
-      <geom name="hull1" type="sphere" size="0.001" pos="60 -45 0" contype="8" conaffinity="4"/>
-      <geom name="hull2" type="sphere" size="0.001" pos="60 -15 0" contype="8" conaffinity="4"/>
-      <geom name="hull3" type="sphere" size="0.001" pos="15 75 0" contype="8" conaffinity="4"/>
-      <geom name="hull4" type="sphere" size="0.001" pos="-15 75 0" contype="8" conaffinity="4"/>
-      <geom name="hull5" type="sphere" size="0.001" pos="-60 -15 0" contype="8" conaffinity="4"/>
+           each against a wall, where a box would give four) carry all block-wall contacts (class hull:
+           0.001-radius spheres, contype 8, the softer wall_contact impedance). -->
+      <geom name="hull0" class="hull" pos="-60 -45 0"/>
+      <geom name="hull1" class="hull" pos="60 -45 0"/>
+      <geom name="hull2" class="hull" pos="60 -15 0"/>
+      <geom name="hull3" class="hull" pos="15 75 0"/>
+      <geom name="hull4" class="hull" pos="-15 75 0"/>
+      <geom name="hull5" class="hull" pos="-60 -15 0"/>
     </body>
   </worldbody>
 </mujoco>

@@ -23,5 +23,5 @@ python benchmarks/peer_gym_pusht.py --ckpt runs/long --episodes 1000 --workers 1
 el noise
 python -m ejax.evaluate --ckpt runs/long --episodes 1000 --noise-scale 0.5 0.75 1.0 1.25 --out runs/long/noise_sweep.json
 el medoid
-python -m ejax.evaluate --ckpt runs/long --episodes 1000 --samples 8 32 --out runs/long/medoid.json
+python -m ejax.evaluate --ckpt runs/long --episodes 1000 --samples ${SAMPLES:-8 32} --out runs/long/medoid.json
 el done

@@ -39,4 +39,5 @@ def test_chunk_is_the_medoid_of_the_samples_one_pass_draws(exp):
     d = np.sqrt(((flat[:, b, None] - flat[None, :, b]) ** 2).sum(-1)).sum(-1)  # by hand, per sample
     np.testing.assert_allclose(chunk_BxHxA[b], samples_KxBxHxA[int(np.argmin(d)), b], atol=1e-4)
   one = dataclasses.replace(pol, inference_samples=1)
-  np.testing.assert_array_equal(one.chunk(params, obs_BxTxO, key), pol.sample_chunk(params, obs_BxTxO, key)[0])
+  first_BxHxA = pol.sample_chunk(params, obs_BxTxO, key)[0]
+  np.testing.assert_array_equal(one.chunk(params, obs_BxTxO, key), first_BxHxA)

@@ -241,14 +241,14 @@ def main(argv=None) -> int:
   episodes = args.episodes or cfg.eval.num_envs
   runs = [(ckpt, rec, scale, params) for ckpt, (_, params, rec) in zip(args.ckpt, loaded)
           for scale in args.noise_scale]
+  params_stack, noise_scale_K = stack([r[3] for r in runs]), [r[2] for r in runs]
   rows, timings = [], []
   print(f"{'checkpoint':32s} {'step':>7s} {'noise':>5s} {'K':>3s} {'score':>7s} {'95% CI':>15s} "
         f"{'success':>8s} {'95% CI':>15s}")
   for k in args.samples or [pol.inference_samples]:
     pol_k = dataclasses.replace(pol, inference_samples=k)
-    per_variant, _, timing = evaluate_params(pol_k, env, stack([r[3] for r in runs]), episodes,
-                                             jax.random.key(args.seed), cfg.eval.max_steps, args.seed_start,
-                                             noise_scale_K=[r[2] for r in runs])
+    per_variant, _, timing = evaluate_params(pol_k, env, params_stack, episodes, jax.random.key(args.seed),
+                                             cfg.eval.max_steps, args.seed_start, noise_scale_K=noise_scale_K)
     timings.append(dict(timing, inference_samples=k))
     for (ckpt, rec, scale, _), res in zip(runs, per_variant):
       s = summarize(res)

@@ -104,10 +104,7 @@ def cpu_one_step(mj_model: mujoco.MjModel, tr) -> np.ndarray:
   mj_data = mujoco.MjData(mj_model)
   out = np.zeros_like(tr["block"])
   for i in range(len(out)):
-    b = tr["block"][i]
-    cog = b[:2] + np.array([-np.sin(b[2]), np.cos(b[2])]) * geometry.COG_LOCAL[1]
-    mj_data.qpos[:] = [*tr["agent_pos"][i], *cog, b[2]]
-    mj_data.qvel[:] = [*tr["agent_vel"][i], 0.0, 0.0, 0.0]
+    physics.cpu_set_physics_state(mj_data, tr["agent_pos"][i], tr["agent_vel"][i], tr["block"][i])
     physics.cpu_step(mj_model, mj_data, tr["action"][i])
     out[i] = physics.cpu_block_pose(mj_data)
   return out

@@ -150,6 +150,14 @@ def cpu_step(mj_model: mujoco.MjModel, mj_data: mujoco.MjData, target_2, n_subst
   return mj_data
 
 
+def cpu_set_physics_state(mj_data: mujoco.MjData, agent_pos_2, agent_vel_2, block_pose_3) -> None:
+  """CPU twin of ``set_physics_state``: agent (with velocity), block at rest at reference pose (origin)."""
+  b = np.asarray(block_pose_3, np.float64)
+  cog_2 = b[:2] + np.array([-np.sin(b[2]), np.cos(b[2])]) * geometry.COG_LOCAL[1]
+  mj_data.qpos[:] = [*agent_pos_2, *cog_2, b[2]]
+  mj_data.qvel[:] = [*agent_vel_2, 0.0, 0.0, 0.0]
+
+
 def cpu_block_pose(mj_data: mujoco.MjData) -> np.ndarray:
   cog_3 = mj_data.qpos[BLOCK] - DT * mj_data.qvel[BLOCK]
   c, s = np.cos(cog_3[2]), np.sin(cog_3[2])

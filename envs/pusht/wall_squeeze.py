@@ -23,7 +23,7 @@ import json
 import mujoco
 import numpy as np
 
-from envs.pusht import geometry, physics
+from envs.pusht import fidelity, geometry, physics
 
 N_STEPS = 12
 ANGLES = np.arange(6) * (2 * np.pi / 6) + 0.2
@@ -35,6 +35,7 @@ CENTRE = (physics.WALL_LO + physics.WALL_HI) / 2  # a quarter turn about it maps
 
 
 def corners_np(pose_3) -> np.ndarray:
+  """``geometry.corners`` in float64 NumPy (the jnp version runs in float32, which moves the cases)."""
   c, s = np.cos(pose_3[2]), np.sin(pose_3[2])
   return geometry.T_RECTS_2x4x2.reshape(8, 2) @ np.array([[c, -s], [s, c]]).T + np.asarray(pose_3[:2])
 
@@ -85,27 +86,14 @@ def pymunk_rollout(ref_env, case) -> dict:
   return {"block": np.array(poses), "agent_pos": np.array(pos), "agent_vel": np.array(vel)}
 
 
-def _cpu_place(mj_data, agent_2, agent_vel_2, pose_3):
-  cog = pose_3[:2] + geometry.COG_LOCAL[1] * np.array([-np.sin(pose_3[2]), np.cos(pose_3[2])])
-  mj_data.qpos[:] = [*agent_2, *cog, pose_3[2]]
-  mj_data.qvel[:] = [*agent_vel_2, 0.0, 0.0, 0.0]
-
-
 def cpu_rollout(mj_model, case) -> np.ndarray:
   mj_data = mujoco.MjData(mj_model)
-  _cpu_place(mj_data, case["agent"], (0.0, 0.0), case["block"])
+  physics.cpu_set_physics_state(mj_data, case["agent"], (0.0, 0.0), case["block"])
   poses = [np.array(case["block"], np.float64)]
   for a in case["actions"]:
     physics.cpu_step(mj_model, mj_data, a)
     poses.append(physics.cpu_block_pose(mj_data))
   return np.array(poses)
-
-
-def cpu_one_step(mj_model, agent_2, agent_vel_2, pose_3, action_2) -> np.ndarray:
-  mj_data = mujoco.MjData(mj_model)
-  _cpu_place(mj_data, agent_2, agent_vel_2, pose_3)
-  physics.cpu_step(mj_model, mj_data, action_2)
-  return physics.cpu_block_pose(mj_data)
 
 
 def mjx_rollouts(mj_model, cases) -> np.ndarray:
@@ -164,18 +152,19 @@ def measure(mj_model=None, with_mjx: bool = False, cases=None) -> dict:
   cases = squeeze_cases() if cases is None else cases
   ref_env = reference.make_env()
   roll = {"pymunk": [], "mujoco_cpu": []}
-  tf = {"pymunk": [], "mujoco_cpu": [], "pymunk_vs_mujoco_cpu": []}
-  for case in cases:
-    ref = pymunk_rollout(ref_env, case)
+  refs = [pymunk_rollout(ref_env, case) for case in cases]
+  for case, ref in zip(cases, refs):
     roll["pymunk"].append(displacements(ref["block"]))
     roll["mujoco_cpu"].append(displacements(cpu_rollout(mj_model, case)))
-    for t, a in enumerate(case["actions"]):
-      start = ref["block"][t]
-      p_ref = reference.stateless_step(ref_env, ref["agent_pos"][t], ref["agent_vel"][t], start, a)[0]
-      p_cpu = cpu_one_step(mj_model, ref["agent_pos"][t], ref["agent_vel"][t], start, a)
-      tf["pymunk"].append(np.hypot(*(p_ref[:2] - start[:2])))
-      tf["mujoco_cpu"].append(np.hypot(*(p_cpu[:2] - start[:2])))
-      tf["pymunk_vs_mujoco_cpu"].append(np.hypot(*(p_ref[:2] - p_cpu[:2])))
+  # teacher forcing: every step of pymunk's rollouts as one batch of transitions, through fidelity's steppers
+  tr = {"agent_pos": np.concatenate([r["agent_pos"] for r in refs]),
+        "agent_vel": np.concatenate([r["agent_vel"] for r in refs]),
+        "block": np.concatenate([r["block"][:-1] for r in refs]),
+        "action": np.concatenate([c["actions"] for c in cases])}
+  p_ref, p_cpu = fidelity.pymunk_one_step(tr), fidelity.cpu_one_step(mj_model, tr)
+  tf = {"pymunk": np.linalg.norm(p_ref[:, :2] - tr["block"][:, :2], axis=-1),
+        "mujoco_cpu": np.linalg.norm(p_cpu[:, :2] - tr["block"][:, :2], axis=-1),
+        "pymunk_vs_mujoco_cpu": np.linalg.norm(p_ref[:, :2] - p_cpu[:, :2], axis=-1)}
   if with_mjx:
     roll["mjx"] = [displacements(p) for p in mjx_rollouts(mj_model, cases)]
   per_case_max = {k: np.array([d.max() for d in v]) for k, v in roll.items()}

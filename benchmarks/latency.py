@@ -74,17 +74,19 @@ def measure(cfg, calls: int, variants=("jit",), profile_dir: pathlib.Path | None
     env_obs = dict(net_obs, image=jnp.zeros((1, net.obs_horizon, *env.observation_shapes[pol.image_key]),
                                             jnp.uint8))
   sampler = policy_net.sampler_name(cfg.model)
+  impl = cfg.model.get("attention_impl", "flax")
   rows = []
   for variant in variants:
     fn, args_list = _call(variant, cfg, pol, params, net_obs, env_obs, calls)
     times = timed(fn, args_list)
     prof = None
     if profile_dir is not None:
-      name = f"{cfg.model.head}-{sampler}-{cfg.model.compute_dtype}-{variant}"
+      name = f"{cfg.model.head}-{sampler}-{cfg.model.compute_dtype}-{variant}-{impl}"
       prof = profiling.profile(functools.partial(_call_once, fn, args_list[0]), 20, profile_dir / name)
       print(profiling.format_top(prof), flush=True)
     rows.append({"profile": prof, "head": cfg.model.head, "sampler": sampler, "variant": variant,
-                 "compute_dtype": cfg.model.compute_dtype, "params": policy_net.count_params(params),
+                 "attention_impl": impl, "compute_dtype": cfg.model.compute_dtype,
+                 "params": policy_net.count_params(params),
                  **_stats(times), "chunk": [cfg.data.horizon, action_dim],
                  "executable_actions": cfg.data.n_action_steps})
   return rows
@@ -139,7 +141,8 @@ def main(argv=None) -> int:
             f"model.head={head}", f"model.compute_dtype={dtype}", *sampler])
         for r in measure(cfg, args.calls, args.variants, args.profile):
           rows.append(r)
-          print(f"{head:9s} {r['sampler']:9s} {dtype:9s} {r['variant']:10s} {r['params'] / 1e6:6.2f} M "
+          print(f"{head:9s} {r['sampler']:9s} {dtype:9s} {r['variant']:10s} {r['attention_impl']:5s} "
+                f"{r['params'] / 1e6:6.2f} M "
                 f"params: median {r['median_ms']:.3f} ms, p99 {r['p99_ms']:.3f} ms", flush=True)
   report.write_benchmark(args.out, rows, "benchmarks/latency.py", sys.argv[1:], batch=1)
   return 0

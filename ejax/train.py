@@ -38,7 +38,7 @@ from ejax.model import policy_net
 # Device layout may change too: a checkpoint restores onto any mesh.
 RESUMABLE_CHANGES = ("train.stop_at_step", "train.time_limit_s", "train.log_every", "train.val_every",
                      "run.workdir", "train.num_devices", "train.param_sharding", "train.fsdp_min_size",
-                     "model.inference_samples")
+                     "model.inference_samples", "model.attention_impl")
 
 
 @flax.struct.dataclass

@@ -32,6 +32,7 @@ def base_config() -> ml_collections.ConfigDict:
   # attention, no dropout and decay on everything (benchmarks/RESULTS.md, "Heads and DP-T's recipe")
   cfg.model.dropout = 0.01
   cfg.model.attention = "causal"      # full | causal | prefix
+  cfg.model.attention_impl = "flax"   # flax | xla | cudnn: how it is computed (same parameters)
   cfg.model.encoder_hidden = ()
   cfg.model.head = "energy"           # energy | mse | diffusion
   cfg.model.head_depth = 3

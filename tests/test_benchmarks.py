@@ -45,6 +45,15 @@ def test_latency_actor_variants(tmp_path):
   rows = record(out)["rows"][1:]
   assert [r["variant"] for r in rows] == ["actor", "actor_flat", "actor_const", "host"]
   assert all(r["compute_dtype"] == "bfloat16" and r["median_ms"] > 0 for r in rows)
+  assert all(r["attention_impl"] == "flax" for r in rows)
+
+
+def test_latency_attention_impl_is_recorded(tmp_path):
+  out = tmp_path / "latency.json"
+  assert script("latency").main(["--exp", "pusht:smoke", "--heads", "energy", "--dtypes", "bfloat16",
+                                 "--set", "model.attention_impl=xla", "--variants", "jit", "actor_const",
+                                 "--calls", "5", "--out", str(out)]) == 0
+  assert [r["attention_impl"] for r in record(out)["rows"][1:]] == ["xla", "xla"]
 
 
 def test_train_throughput(tmp_path, pusht_zarr):

@@ -40,6 +40,7 @@ class PolicyNet(nn.Module):
   mlp_ratio: int = 4
   dropout: float = 0.0
   attention: str = "full"
+  attention_impl: str = "flax"  # how attention is computed (transformer.ATTENTION_IMPLS); same parameters
   encoder_hidden: tuple[int, ...] = ()
   head: str = "energy"
   head_depth: int = 3
@@ -70,8 +71,11 @@ class PolicyNet(nn.Module):
     self.action_tokens = self.param("action_tokens", init, (self.horizon, self.width))
     self.pos_emb = self.param("pos_emb", init, (self.obs_horizon + self.horizon, self.width))
     self.mask = transformer.attention_mask(self.attention, self.obs_horizon, self.horizon)
+    if self.attention_impl == "cudnn" and jnp.dtype(self.dtype) == jnp.float32:
+      raise ValueError("attention_impl='cudnn' needs model.compute_dtype bfloat16 (cuDNN's fused attention "
+                       "has no float32 kernel)")
     self.backbone = transformer.Transformer(self.depth, self.width, self.num_heads, self.mlp_ratio,
-                                            self.dropout, self.dtype)
+                                            self.dropout, self.dtype, self.attention_impl, self.attention)
     if self.head == "energy":
       self.action_head = energy_head.EnergyHead(self.action_dim, self.head_depth, self.head_width,
                                                 self.conditioning, self.dtype)
@@ -129,6 +133,7 @@ def build(model_cfg: ml_collections.ConfigDict, action_dim: int, obs_horizon: in
       action_dim=action_dim, obs_horizon=obs_horizon, horizon=horizon,
       width=model_cfg.width, depth=model_cfg.depth, num_heads=model_cfg.num_heads,
       mlp_ratio=model_cfg.mlp_ratio, dropout=model_cfg.dropout, attention=model_cfg.attention,
+      attention_impl=model_cfg.get("attention_impl", "flax"),
       encoder_hidden=tuple(model_cfg.encoder_hidden), head=model_cfg.head,
       head_depth=model_cfg.head_depth, head_width=model_cfg.head_width,
       conditioning=model_cfg.conditioning, noise_dim=model_cfg.noise_dim,

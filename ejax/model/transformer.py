@@ -8,6 +8,12 @@ Pre-LayerNorm blocks (as DP-T and GPT-2). Which token may attend to which is a c
   benchmarks/RESULTS.md): token i sees tokens <= i (observations first, then action tokens in time
   order), as DP-T.
 - ``prefix``: observation tokens see only observation tokens; action tokens see everything (prefix LM).
+
+How the attention is computed at inference is another choice (``attention_impl``), with the same parameters
+(flax's ``MultiHeadDotProductAttention``: query/key/value/out), so any checkpoint runs under any of them:
+``flax`` (flax's own einsums and softmax), ``xla`` or ``cudnn`` (``jax.nn.dot_product_attention``; ``cudnn``
+is one fused cuDNN kernel per layer on the GPU, bf16/fp16 only). Training with attention dropout always
+takes flax's path: ``jax.nn.dot_product_attention`` has no dropout.
 """
 
 from __future__ import annotations
@@ -15,10 +21,12 @@ from __future__ import annotations
 from typing import Any
 
 import flax.linen as nn
+import jax
 import jax.numpy as jnp
 import numpy as np
 
 ATTENTION_PATTERNS = ("full", "causal", "prefix")
+ATTENTION_IMPLS = ("flax", "xla", "cudnn")
 
 
 def attention_mask(pattern: str, num_obs_tokens: int, num_act_tokens: int) -> np.ndarray:
@@ -35,19 +43,42 @@ def attention_mask(pattern: str, num_obs_tokens: int, num_act_tokens: int) -> np
   raise ValueError(f"unknown attention pattern {pattern!r}; valid: {ATTENTION_PATTERNS}")
 
 
+def attention_fn(impl: str, pattern: str):
+  """flax MHA's ``attention_fn`` for ``impl`` (see the module docstring). ``pattern`` lets the fused kernels
+  take the causal mask as a flag instead of an (L, L) array; ``full`` needs no mask at all."""
+  if impl not in ATTENTION_IMPLS:
+    raise ValueError(f"unknown attention_impl {impl!r}; valid: {ATTENTION_IMPLS}")
+  if impl == "flax":
+    return nn.dot_product_attention
+
+  def fn(query, key, value, mask=None, dropout_rng=None, dropout_rate=0.0, broadcast_dropout=True,
+         deterministic=True, dtype=None, precision=None):
+    if not deterministic and dropout_rate > 0.0:
+      return nn.dot_product_attention(query, key, value, mask=mask, dropout_rng=dropout_rng,
+                                      dropout_rate=dropout_rate, broadcast_dropout=broadcast_dropout,
+                                      deterministic=False, dtype=dtype, precision=precision)
+    return jax.nn.dot_product_attention(query, key, value, mask=mask if pattern == "prefix" else None,
+                                        is_causal=pattern == "causal", implementation=impl)
+  return fn
+
+
 class Block(nn.Module):
   width: int
   num_heads: int
   mlp_ratio: int = 4
   dropout: float = 0.0
   dtype: Any = jnp.float32  # compute dtype; parameters stay float32
+  attention_impl: str = "flax"
+  pattern: str = "full"     # the mask's pattern, for the fused kernels (the mask itself is an argument)
 
   @nn.compact
   def __call__(self, x_BxLxD, mask_LxL, deterministic: bool = True):
     h = nn.LayerNorm(dtype=self.dtype, name="ln_attn")(x_BxLxD)
     h = nn.MultiHeadDotProductAttention(
         num_heads=self.num_heads, qkv_features=self.width, dropout_rate=self.dropout,
-        deterministic=deterministic, dtype=self.dtype, name="attn")(h, h, mask=mask_LxL[None, None])
+        deterministic=deterministic, dtype=self.dtype,
+        attention_fn=attention_fn(self.attention_impl, self.pattern),
+        name="attn")(h, h, mask=mask_LxL[None, None])
     x_BxLxD = x_BxLxD + nn.Dropout(self.dropout)(h, deterministic=deterministic)
     h = nn.LayerNorm(dtype=self.dtype, name="ln_mlp")(x_BxLxD)
     h = nn.Dense(self.mlp_ratio * self.width, dtype=self.dtype, name="fc1")(h)
@@ -63,11 +94,13 @@ class Transformer(nn.Module):
   mlp_ratio: int = 4
   dropout: float = 0.0
   dtype: Any = jnp.float32
+  attention_impl: str = "flax"
+  pattern: str = "full"
 
   @nn.compact
   def __call__(self, x_BxLxD, mask_LxL, deterministic: bool = True):
     mask_LxL = jnp.asarray(mask_LxL)
     for i in range(self.depth):
-      x_BxLxD = Block(self.width, self.num_heads, self.mlp_ratio, self.dropout, self.dtype, name=f"block{i}")(
-          x_BxLxD, mask_LxL, deterministic)
+      x_BxLxD = Block(self.width, self.num_heads, self.mlp_ratio, self.dropout, self.dtype,
+                      self.attention_impl, self.pattern, name=f"block{i}")(x_BxLxD, mask_LxL, deterministic)
     return nn.LayerNorm(dtype=self.dtype, name="ln_out")(x_BxLxD)

@@ -11,7 +11,8 @@ non-finite failure.
 
 Several checkpoints of one architecture, and several energy-noise scales (``--noise-scale 0.5 1``), are
 evaluated in one graph: ``vmap`` over stacked (params, noise scale) variants. ``--samples 1 8`` draws K
-chunks per re-plan and runs their medoid (``Policy.chunk``), one graph per K.
+chunks per re-plan and runs their medoid (``Policy.chunk``), and ``--action-steps 4 8`` executes Ta actions
+of each chunk before re-planning (Diffusion Policy: 8); one graph per (K, Ta).
 
 Episodes are split over every device (``ejax.sharding``: initial states on the ``data`` axis, params
 replicated; counts padded to a multiple of the device count, the padding's results dropped).
@@ -212,10 +213,15 @@ def parse_args(argv):
   p.add_argument("--samples", type=int, nargs="+", default=None,
                  help="chunks drawn per re-plan, their medoid run (each K its own graph; default: the "
                       "config's model.inference_samples)")
+  p.add_argument("--action-steps", type=int, nargs="+", default=None,
+                 help="actions executed per chunk before re-planning (each Ta its own graph; default: the "
+                      "config's data.n_action_steps)")
   p.add_argument("--out", default=None, help="write the summary JSON here")
   args = p.parse_args(argv)
   if args.samples and min(args.samples) < 1:
     p.error(f"--samples takes positive counts, got {args.samples}")
+  if args.action_steps and min(args.action_steps) < 1:
+    p.error(f"--action-steps takes positive counts, got {args.action_steps}")
   return args
 
 
@@ -237,28 +243,36 @@ def main(argv=None) -> int:
       print(f"error: {ckpt} has another architecture than {args.ckpt[0]}; sweep one architecture",
             file=sys.stderr)
       return 2
+  longest = pol.horizon - (pol.obs_horizon - 1)  # the chunk's steps from the current one on
+  if args.action_steps and max(args.action_steps) > longest:
+    print(f"error: --action-steps {max(args.action_steps)}: a chunk of {pol.horizon} steps with "
+          f"{pol.obs_horizon} observation steps holds at most {longest} actions from now on", file=sys.stderr)
+    return 2
   env = make_env(cfg)
   episodes = args.episodes or cfg.eval.num_envs
   runs = [(ckpt, rec, scale, params) for ckpt, (_, params, rec) in zip(args.ckpt, loaded)
           for scale in args.noise_scale]
   params_stack, noise_scale_K = stack([r[3] for r in runs]), [r[2] for r in runs]
   rows, timings = [], []
-  print(f"{'checkpoint':32s} {'step':>7s} {'noise':>5s} {'K':>3s} {'score':>7s} {'95% CI':>15s} "
+  print(f"{'checkpoint':32s} {'step':>7s} {'noise':>5s} {'K':>3s} {'Ta':>3s} {'score':>7s} {'95% CI':>15s} "
         f"{'success':>8s} {'95% CI':>15s}")
   for k in args.samples or [pol.inference_samples]:
-    pol_k = dataclasses.replace(pol, inference_samples=k)
-    per_variant, _, timing = evaluate_params(pol_k, env, params_stack, episodes, jax.random.key(args.seed),
-                                             cfg.eval.max_steps, args.seed_start, noise_scale_K=noise_scale_K)
-    timings.append(dict(timing, inference_samples=k))
-    for (ckpt, rec, scale, _), res in zip(runs, per_variant):
-      s = summarize(res)
-      rows.append({"ckpt": ckpt, "step": rec["step"], "noise_scale": scale, "inference_samples": k, **s})
-      ms, ss = s["max_reward"], s["success"]
-      print(f"{ckpt:32s} {rec['step']:7d} {scale:5.2f} {k:3d} {ms['mean']:7.3f} "
-            f"[{ms['ci95'][0]:.3f}, {ms['ci95'][1]:.3f}] {ss['mean']:8.3f} "
-            f"[{ss['ci95'][0]:.3f}, {ss['ci95'][1]:.3f}]")
-    print(f"{len(runs)} variant(s) x {episodes} episodes in one graph (K = {k}): compile "
-          f"{timing['compile_s']:.1f} s, run {timing['run_s']:.2f} s")
+    for ta in args.action_steps or [pol.n_action_steps]:
+      pol_k = dataclasses.replace(pol, inference_samples=k, n_action_steps=ta)
+      per_variant, _, timing = evaluate_params(pol_k, env, params_stack, episodes,
+                                               jax.random.key(args.seed), cfg.eval.max_steps, args.seed_start,
+                                               noise_scale_K=noise_scale_K)
+      timings.append(dict(timing, inference_samples=k, action_steps=ta))
+      for (ckpt, rec, scale, _), res in zip(runs, per_variant):
+        s = summarize(res)
+        rows.append({"ckpt": ckpt, "step": rec["step"], "noise_scale": scale, "inference_samples": k,
+                     "action_steps": ta, **s})
+        ms, ss = s["max_reward"], s["success"]
+        print(f"{ckpt:32s} {rec['step']:7d} {scale:5.2f} {k:3d} {ta:3d} {ms['mean']:7.3f} "
+              f"[{ms['ci95'][0]:.3f}, {ms['ci95'][1]:.3f}] {ss['mean']:8.3f} "
+              f"[{ss['ci95'][0]:.3f}, {ss['ci95'][1]:.3f}]")
+      print(f"{len(runs)} variant(s) x {episodes} episodes in one graph (K = {k}, Ta = {ta}): compile "
+            f"{timing['compile_s']:.1f} s, run {timing['run_s']:.2f} s")
   if args.out:
     pathlib.Path(args.out).write_text(json.dumps({"rows": rows, "timing": timings[0], "timings": timings},
                                                  indent=2))

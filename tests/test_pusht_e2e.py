@@ -102,12 +102,17 @@ def test_evaluate_cli_sweeps_checkpoints_and_noise_scales_in_one_graph(trained, 
   assert [(r["ckpt"], r["noise_scale"]) for r in rows] == [(str(workdir), 0.0), (str(workdir), 1.0)] * 2
   assert rows[0]["max_reward"] == rows[2]["max_reward"]  # same checkpoint, same scale, same episodes
   assert "4 variant(s) x 8 episodes in one graph" in capsys.readouterr().out
-  assert evaluate.main(["--ckpt", str(workdir), "--episodes", "8", "--samples", "4", "--out", str(out)]) == 0
-  medoid = json.loads(out.read_text())["rows"]
-  assert [(r["inference_samples"], r["episodes"]) for r in medoid] == [(4, 8)]
-  assert medoid[0]["max_reward"] != rows[1]["max_reward"]  # other chunks run: the medoid of 4, not sample 0
+  assert evaluate.main(["--ckpt", str(workdir), "--episodes", "8", "--samples", "1", "4",
+                        "--action-steps", "4", "--out", str(out)]) == 0
+  short = json.loads(out.read_text())["rows"]
+  assert [(r["inference_samples"], r["action_steps"], r["episodes"]) for r in short] == [(1, 4, 8), (4, 4, 8)]
+  assert rows[1]["action_steps"] == 8  # the config's Ta
+  assert short[0]["max_reward"] != rows[1]["max_reward"]  # re-planning every 4 steps, not every 8
+  assert short[1]["max_reward"] != short[0]["max_reward"]  # other chunks run: the medoid of 4, not sample 0
   with pytest.raises(SystemExit):
     evaluate.main(["--ckpt", str(workdir), "--samples", "0"])
+  assert evaluate.main(["--ckpt", str(workdir), "--action-steps", "16"]) == 2  # > H - To + 1 = 15
+  assert "at most 15 actions" in capsys.readouterr().err
   assert evaluate.main(["--ckpt", str(tmp_path / "none")]) == 2
 
 

@@ -24,6 +24,8 @@ XLA_FLAGS="--xla_gpu_triton_gemm_any=true" python benchmarks/latency.py --heads 
 el latency image
 python benchmarks/latency.py --exp pusht_image --heads energy --dtypes bfloat16 --variants jit actor_const \
   --calls 300 --out $R/latency_image_actor.json
+python benchmarks/latency.py --exp pusht_image --heads energy --dtypes bfloat16 --variants actor_const \
+  --set model.attention_impl=cudnn --calls 300 --profile $R/prof_image --out $R/latency_image_cudnn.json
 el train
 python benchmarks/train_throughput.py --exp pusht $PUSHT_HDF5 --dtypes bfloat16 --calls 30 --profile $R/prof_train \
   --out $R/train_throughput.json

@@ -8,8 +8,9 @@ What a batch-1 call costs on a GPU is mostly the host and launches, not arithmet
 removes the per-call work that does not have to happen per call:
 
 - parameters are cast once to the compute dtype (bf16 policies otherwise convert every weight every call),
-- passed as a pytree (``weights="args"``), one flat buffer (``"flat"``: one argument instead of ~150, sliced
-  inside the call) or closed over (``"const"``: the call takes only the observation and the key),
+- closed over (``weights="const"``, the default: the call takes only the observation and the key), passed
+  as a pytree (``"args"``) or as one flat buffer (``"flat"``: one argument instead of ~150, sliced inside
+  the call); closed over was the fastest (H200, bf16 energy policy: 0.544 ms against 0.751 ms as a pytree),
 - the RNG key lives in the actor's state and is split inside the compiled call (no ``split``/indexing
   dispatches between calls),
 - the call is compiled once, for the observation's shape, before the first real call; it stays a plain
@@ -63,13 +64,14 @@ def make_call(pol: policy_lib.Policy, unflatten: Callable | None = None) -> Call
   return call
 
 
-def compile_actor(pol: policy_lib.Policy, params, key: jax.Array, obs_example, weights: str = "args"
+def compile_actor(pol: policy_lib.Policy, params, key: jax.Array, obs_example, weights: str = "const"
                   ) -> Actor:
   """An ``Actor`` compiled for ``obs_example``'s shape and dtype (a (B, To, O) array, or the image dict);
   another shape later is a ValueError naming both shapes, not a silent recompile in the control loop.
 
-  ``weights``: how the cast parameters reach the call. ``args``: as a pytree argument; ``flat``: as one
-  buffer sliced inside the call; ``const``: closed over, so the call takes only (obs, key)."""
+  ``weights``: how the cast parameters reach the call. ``const`` (default, fastest): closed over, so the
+  call takes only (obs, key); ``args``: as a pytree argument (weights swappable without a recompile);
+  ``flat``: as one buffer sliced inside the call."""
   if weights not in WEIGHTS:
     raise ValueError(f"weights={weights!r}; valid: {WEIGHTS}")
   cast = cast_params(params, pol.net.dtype)

@@ -34,7 +34,14 @@ def classify_steps(chunks_NxHx2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
   """Per action step: the nearest mode (N, H) and the distance to it (N, H).
 
   The energy score is a proper scoring rule for each step's marginal (the paper draws the noise
-  independently per step), so multimodality is judged per step."""
+  independently per step), so multimodality is judged per step; whether a chunk commits to one mode is
+  ``single_mode_fraction``."""
   modes_2xHx2 = mode_chunks(chunks_NxHx2.shape[1])
   dist_Nx2xH = np.linalg.norm(chunks_NxHx2[:, None] - modes_2xHx2[None], axis=-1)
   return dist_Nx2xH.argmin(1), dist_Nx2xH.min(1)
+
+
+def single_mode_fraction(mode_NxH: np.ndarray) -> float:
+  """Fraction of chunks whose every step is nearest to the same mode (``classify_steps``' first output).
+  Independent per-step draws give p^H + (1-p)^H."""
+  return float((np.asarray(mode_NxH) == np.asarray(mode_NxH)[:, :1]).all(1).mean())

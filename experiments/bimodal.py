@@ -9,7 +9,9 @@ data's proportions; the MSE baseline predicts their average, a chunk no demonstr
 
 Result (CPU, 600 steps, ~30 s): energy samples land on a mode at every step (median distance < 0.01)
 in the data's 30/70 proportion to within a few points; MSE predicts the 30/70 average, on neither
-mode. Asserted in tests/test_multimodal.py.
+mode. With the paper's one noise draw per step only ~26% of sampled chunks stay on one mode (independent
+steps: 25%); with ``--set model.noise_per_step=False`` ~98% do (benchmarks/chunk_coherence.py). Asserted in
+tests/test_multimodal.py.
 """
 
 from __future__ import annotations

@@ -202,3 +202,14 @@ def test_group_sweep_trains_variants_in_one_graph_and_evaluates_them(tmp_path, p
   out["rows"] = out["rows"][:2]
   assert all(r["episodes"] == 2 and r["steps"] == 10 and 0 <= r["max_reward"] <= 1 for r in out["rows"])
   assert out["rows"][0]["final_loss"] != out["rows"][1]["final_loss"]  # the learning rate was used
+
+
+def test_chunk_coherence_rows(tmp_path):
+  out = tmp_path / "coherence.json"
+  assert script("chunk_coherence").main(["--steps", "20", "--chunks", "50", "--variants", "per_step", "shared",
+                                         "--out", str(out)]) == 0
+  rows = record(out)["rows"]
+  assert [r["variant"] for r in rows] == ["per_step", "shared"]
+  assert rows[1]["overrides"] == ["model.noise_per_step=False"]
+  assert all(0 <= r["single_mode"] <= 1 and r["chunks"] == 50 for r in rows)
+  assert rows[0]["independent_steps_would_give"] == pytest.approx(0.3 ** 4 + 0.7 ** 4)

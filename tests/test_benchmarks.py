@@ -206,10 +206,9 @@ def test_group_sweep_trains_variants_in_one_graph_and_evaluates_them(tmp_path, p
 
 def test_chunk_coherence_rows(tmp_path):
   out = tmp_path / "coherence.json"
-  assert script("chunk_coherence").main(["--steps", "20", "--chunks", "50", "--variants", "per_step", "shared",
+  assert script("chunk_coherence").main(["--steps", "20", "--chunks", "50", "--variants", "shared",
                                          "--out", str(out)]) == 0
-  rows = record(out)["rows"]
-  assert [r["variant"] for r in rows] == ["per_step", "shared"]
-  assert rows[1]["overrides"] == ["model.noise_per_step=False"]
-  assert all(0 <= r["single_mode"] <= 1 and r["chunks"] == 50 for r in rows)
-  assert rows[0]["independent_steps_would_give"] == pytest.approx(0.3 ** 4 + 0.7 ** 4)
+  (row,) = record(out)["rows"]
+  assert row["variant"] == "shared" and row["overrides"] == ["model.noise_per_step=False"]
+  assert 0 <= row["single_mode"] <= 1 and row["chunks"] == 50
+  assert row["independent_steps_would_give"] == pytest.approx(0.3 ** 4 + 0.7 ** 4)

@@ -143,3 +143,7 @@ def test_attention_impl_rejects_bad_choices():
     policy_net.init_params(tiny_net(attention_impl="flash"), jax.random.key(0), obs_dim=4)
   with pytest.raises(ValueError, match="bfloat16"):
     policy_net.init_params(tiny_net(attention_impl="cudnn"), jax.random.key(0), obs_dim=4)
+  if jax.default_backend() != "gpu":
+    with pytest.raises(ValueError, match="needs a CUDA GPU"):
+      policy_net.init_params(tiny_net(attention_impl="cudnn", compute_dtype="bfloat16"), jax.random.key(0),
+                             obs_dim=4)

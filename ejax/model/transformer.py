@@ -50,6 +50,9 @@ def attention_fn(impl: str, pattern: str):
     raise ValueError(f"unknown attention_impl {impl!r}; valid: {ATTENTION_IMPLS}")
   if impl == "flax":
     return nn.dot_product_attention
+  if impl == "cudnn" and jax.default_backend() != "gpu":
+    raise ValueError(f"model.attention_impl='cudnn' needs a CUDA GPU (this backend is "
+                     f"{jax.default_backend()!r}); use 'xla' or 'flax' (same parameters, same results)")
 
   def fn(query, key, value, mask=None, dropout_rng=None, dropout_rate=0.0, broadcast_dropout=True,
          deterministic=True, dtype=None, precision=None):

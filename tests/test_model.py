@@ -147,3 +147,21 @@ def test_attention_impl_rejects_bad_choices():
     with pytest.raises(ValueError, match="needs a CUDA GPU"):
       policy_net.init_params(tiny_net(attention_impl="cudnn", compute_dtype="bfloat16"), jax.random.key(0),
                              obs_dim=4)
+
+
+@pytest.mark.parametrize("head,conditioning", [("energy", "adaln"), ("energy", "concat"), ("mse", "adaln")])
+def test_one_draw_per_chunk_broadcasts_over_the_steps(head, conditioning):
+  """``noise_per_step=False`` draws (S, B, 1, N) and the heads broadcast it: the same chunks as the same draw
+  repeated over the H steps, and for the adaLN head fewer FLOPs (its modulations run once per chunk)."""
+  net = tiny_net(head=head, conditioning=conditioning, noise_per_step=False)
+  params = jax.tree.map(lambda p: p + 0.05, policy_net.init_params(net, jax.random.key(0), obs_dim=4))
+  obs = jax.random.normal(jax.random.key(1), (3, 2, 4))
+  noise = policy_net.draw_noise(net, jax.random.key(2), 2, 3, "uniform_half")
+  assert noise.shape == (2, 3, 1, 8)
+  repeated = jnp.broadcast_to(noise, (2, 3, 16, 8))
+  apply = jax.jit(lambda n: net.apply({"params": params}, obs, n))
+  np.testing.assert_allclose(apply(noise), apply(repeated), atol=1e-5)
+  assert apply(noise).shape == (2, 3, 16, 2)
+  if conditioning == "adaln" and head == "energy":
+    flops = {n.shape[2]: apply.lower(n).cost_analysis()["flops"] for n in (noise, repeated)}
+    assert flops[1] < 0.8 * flops[16], flops

@@ -64,7 +64,8 @@ class PlainBlock(nn.Module):
 
 
 class EnergyHead(nn.Module):
-  """z (..., D) and noise (..., N) -> action sample (..., A)."""
+  """z (..., D) and noise (..., N) -> action sample (..., A); the leading axes broadcast (one noise draw per
+  chunk: noise (S, B, 1, N) against z (1, B, H, D)), and the adaLN modulations run at the noise's shape."""
   action_dim: int
   depth: int = 3
   width: int = 512
@@ -85,7 +86,10 @@ class EnergyHead(nn.Module):
       x = nn.LayerNorm(use_scale=False, use_bias=False, dtype=self.dtype, name="final_ln")(x)
       x = modulate(x, shift, scale)
     elif self.conditioning == "concat":
-      z = jnp.broadcast_to(z, noise.shape[:-1] + z.shape[-1:])  # z is shared by the S samples' noise
+      # z is shared by the S samples' noise; one draw per chunk (..., 1, N) is shared by its steps
+      lead = jnp.broadcast_shapes(z.shape[:-1], noise.shape[:-1])
+      z = jnp.broadcast_to(z, lead + z.shape[-1:])
+      noise = jnp.broadcast_to(noise, lead + noise.shape[-1:])
       x = nn.Dense(self.width, dtype=self.dtype, name="input")(jnp.concatenate([z, noise], axis=-1))
       for i in range(self.depth):
         x = PlainBlock(self.width, self.dtype, name=f"block{i}")(x)

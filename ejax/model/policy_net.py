@@ -104,7 +104,8 @@ class PolicyNet(nn.Module):
     return x_BxLxD[:, self.obs_horizon:]
 
   def decode(self, z_BxHxD, noise_SxBxHxN, timestep=None):
-    """z and S noise draws -> (S, B, H, A). The MSE head ignores the noise (all S samples equal).
+    """z and S noise draws -> (S, B, H, A). The MSE head ignores the noise (all S samples equal). Energy
+    noise may be (S, B, 1, N), one draw per chunk, broadcast over the H steps.
 
     Diffusion head: one denoiser evaluation, ``noise_SxBxHxN`` is the noisy chunk x_t (N = A) at
     ``timestep`` (broadcastable to (S, B, H)) and the result is the predicted noise; ``sample`` runs the
@@ -116,7 +117,7 @@ class PolicyNet(nn.Module):
         raise ValueError("the diffusion head needs a timestep")
       return self.action_head(z_BxHxD[None], noise_SxBxHxN, timestep)
     act_BxHxA = self.action_head(z_BxHxD)
-    return jnp.broadcast_to(act_BxHxA, noise_SxBxHxN.shape[:-1] + (self.action_dim,))
+    return jnp.broadcast_to(act_BxHxA, noise_SxBxHxN.shape[:2] + act_BxHxA.shape[1:])
 
   def denoise_context(self, z_BxHxD):
     return self.action_head.context(z_BxHxD)
@@ -149,11 +150,11 @@ def build(model_cfg: ml_collections.ConfigDict, action_dim: int, obs_horizon: in
 
 def draw_noise(net: PolicyNet, key: jax.Array, num_samples: int, batch: int, dist: str) -> jax.Array:
   """(S, B, H, N): one independent draw per (sample, batch element, action step), or, with
-  ``noise_per_step=False``, one per (sample, batch element) shared by the chunk's steps (so a chunk
-  can be jointly multimodal, not only each step's marginal)."""
+  ``noise_per_step=False``, (S, B, 1, N): one per (sample, batch element) shared by the chunk's steps (so a
+  chunk can be jointly multimodal, not only each step's marginal). The heads broadcast it over H, so the
+  adaLN head computes its noise modulations once per chunk instead of once per step."""
   steps = net.horizon if net.noise_per_step else 1
-  noise = energy_head.sample_noise(key, (num_samples, batch, steps, net.noise_dim), dist)
-  return jnp.broadcast_to(noise, (num_samples, batch, net.horizon, net.noise_dim))
+  return energy_head.sample_noise(key, (num_samples, batch, steps, net.noise_dim), dist)
 
 
 def batch_size(obs) -> int:

@@ -19,12 +19,8 @@ import sys
 import tempfile
 
 import jax
-import jax.numpy as jnp
-import numpy as np
 
-from ejax import config, report, toy_data, train
-from ejax.data import normalize
-from ejax.model import policy_net
+from ejax import config, probe, report, toy_data, train
 
 VARIANTS = {
     "per_step": [],
@@ -36,10 +32,7 @@ VARIANTS = {
 def measure(name: str, steps: int, num_chunks: int, workdir: pathlib.Path) -> dict:
   cfg = config.apply_overrides(config.load("bimodal"), VARIANTS[name] + [f"train.num_steps={steps}"])
   tr, state = train.train(cfg, workdir / name, progress=False)
-  sample = policy_net.make_sampler(tr.net, cfg.model.noise_dist)
-  obs = jnp.zeros((num_chunks, cfg.data.obs_horizon, cfg.data.obs_dim))
-  act = sample(train.eval_params(cfg, state), obs, jax.random.key(7), 1)
-  chunks_NxHx2 = normalize.unnormalize(np.asarray(act[0]), tr.stats["action"])
+  chunks_NxHx2 = probe.toy_chunks(tr, cfg, train.eval_params(cfg, state), num_chunks, jax.random.key(7))
   mode_NxH, dist_NxH = toy_data.classify_steps(chunks_NxHx2)
   p, h = cfg.data.mode_prob, cfg.data.horizon
   return {"variant": name, "overrides": VARIANTS[name], "train_steps": steps,

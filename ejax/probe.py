@@ -97,17 +97,26 @@ def plot_rollouts(ax, init_5: np.ndarray, states_NxTx5: np.ndarray, title: str =
   return ax
 
 
+def _toy_sampler(tr, cfg, num: int, key: jax.Array):
+  """params -> (num, H, 2) normalised chunks of a model trained on the synthetic two-mode data (its
+  observations are all zero)."""
+  obs_NxTxO = jnp.zeros((num, cfg.data.obs_horizon, tr.info["obs_dim"]))
+  return lambda params: policy_net.sample(tr.net, params, obs_NxTxO, key, 1, cfg.model.noise_dist)[0]
+
+
 def toy_samples(group: sweep.Trained, num: int, key: jax.Array) -> np.ndarray:
   """(K, num, H, 2) chunks, env units, of every model of a group trained on the synthetic two-mode data
-  (one ``vmap``; its observations are all zero)."""
-  net, cfg = group.trainer.net, group.cfg
-  obs_NxTxO = jnp.zeros((num, cfg.data.obs_horizon, group.trainer.info["obs_dim"]))
-
-  def one(params):
-    return policy_net.sample(net, params, obs_NxTxO, key, 1, cfg.model.noise_dist)[0]
-
+  (one ``vmap``)."""
+  one = _toy_sampler(group.trainer, group.cfg, num, key)
   samples_KxNxHx2 = np.asarray(jax.jit(jax.vmap(one))(group.params_K))
   return normalize.unnormalize(samples_KxNxHx2, group.trainer.stats["action"])
+
+
+def toy_chunks(tr, cfg, params, num: int, key: jax.Array) -> np.ndarray:
+  """(num, H, 2) chunks, env units, of one model (``train.train``'s trainer and eval params) trained on the
+  synthetic two-mode data."""
+  chunks_NxHx2 = np.asarray(jax.jit(_toy_sampler(tr, cfg, num, key))(params))
+  return normalize.unnormalize(chunks_NxHx2, tr.stats["action"])
 
 
 def toy_table(group: sweep.Trained, samples_KxNxHx2: np.ndarray, on_mode: float = 0.1) -> list[dict]:

@@ -2,22 +2,17 @@
 noise draw per step a chunk's steps mix modes, with one draw per chunk the chunk commits to one."""
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from ejax import config, toy_data, train
-from ejax.data import normalize
-from ejax.model import policy_net
+from ejax import config, probe, toy_data, train
 
 
 def _train_and_sample(tmp_path, head, steps, overrides=()):
   cfg = config.apply_overrides(config.load("bimodal"),
                                [f"model.head={head}", f"train.num_steps={steps}", *overrides])
   tr, state = train.train(cfg, tmp_path / f"{head}{len(overrides)}", progress=False)
-  sample = policy_net.make_sampler(tr.net, cfg.model.noise_dist)
-  act = sample(train.eval_params(cfg, state), jnp.zeros((2000, 2, cfg.data.obs_dim)), jax.random.key(7), 1)[0]
-  return cfg, normalize.unnormalize(np.asarray(act), tr.stats["action"])
+  return cfg, probe.toy_chunks(tr, cfg, train.eval_params(cfg, state), 2000, jax.random.key(7))
 
 
 @pytest.mark.slow

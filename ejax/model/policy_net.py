@@ -71,9 +71,6 @@ class PolicyNet(nn.Module):
     self.action_tokens = self.param("action_tokens", init, (self.horizon, self.width))
     self.pos_emb = self.param("pos_emb", init, (self.obs_horizon + self.horizon, self.width))
     self.mask = transformer.attention_mask(self.attention, self.obs_horizon, self.horizon)
-    if self.attention_impl == "cudnn" and jnp.dtype(self.dtype) == jnp.float32:
-      raise ValueError("attention_impl='cudnn' needs model.compute_dtype bfloat16 (cuDNN's fused attention "
-                       "has no float32 kernel)")
     self.backbone = transformer.Transformer(self.depth, self.width, self.num_heads, self.mlp_ratio,
                                             self.dropout, self.dtype, self.attention_impl, self.attention)
     if self.head == "energy":

@@ -43,13 +43,16 @@ def attention_mask(pattern: str, num_obs_tokens: int, num_act_tokens: int) -> np
   raise ValueError(f"unknown attention pattern {pattern!r}; valid: {ATTENTION_PATTERNS}")
 
 
-def attention_fn(impl: str, pattern: str):
-  """flax MHA's ``attention_fn`` for ``impl`` (see the module docstring). ``pattern`` lets the fused kernels
-  take the causal mask as a flag instead of an (L, L) array; ``full`` needs no mask at all."""
+def attention_fn(impl: str, pattern: str, dtype=jnp.float32):
+  """flax MHA's ``attention_fn`` for ``impl`` (see the module docstring) at compute ``dtype``. ``pattern``
+  lets the fused kernels take the causal mask as a flag instead of an (L, L) array; ``full`` needs no mask."""
   if impl not in ATTENTION_IMPLS:
     raise ValueError(f"unknown attention_impl {impl!r}; valid: {ATTENTION_IMPLS}")
   if impl == "flax":
     return nn.dot_product_attention
+  if impl == "cudnn" and jnp.dtype(dtype) == jnp.float32:
+    raise ValueError("attention_impl='cudnn' needs model.compute_dtype bfloat16 (cuDNN's fused attention "
+                     "has no float32 kernel)")
   if impl == "cudnn" and jax.default_backend() != "gpu":
     raise ValueError(f"model.attention_impl='cudnn' needs a CUDA GPU (this backend is "
                      f"{jax.default_backend()!r}); use 'xla' or 'flax' (same parameters, same results)")
@@ -80,7 +83,7 @@ class Block(nn.Module):
     h = nn.MultiHeadDotProductAttention(
         num_heads=self.num_heads, qkv_features=self.width, dropout_rate=self.dropout,
         deterministic=deterministic, dtype=self.dtype,
-        attention_fn=attention_fn(self.attention_impl, self.pattern),
+        attention_fn=attention_fn(self.attention_impl, self.pattern, self.dtype),
         name="attn")(h, h, mask=mask_LxL[None, None])
     x_BxLxD = x_BxLxD + nn.Dropout(self.dropout)(h, deterministic=deterministic)
     h = nn.LayerNorm(dtype=self.dtype, name="ln_mlp")(x_BxLxD)

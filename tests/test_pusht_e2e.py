@@ -13,14 +13,14 @@ from mcap.reader import make_reader
 from ejax import config, evaluate, policy, serve, train, train_eval
 from envs.pusht import geometry
 
-EPISODES, MAX_STEPS = 128, 200
+EPISODES, MAX_STEPS = 64, 200  # the issue's 64 episodes
 
 
 @pytest.fixture(scope="module")
 def trained(pusht_zarr, tmp_path_factory):
   workdir = tmp_path_factory.mktemp("pusht_e2e")
   cfg = config.apply_overrides(config.load("pusht:smoke"), [
-      f"data.path={pusht_zarr}", "data.max_train_episodes=20", "train.num_steps=600", "train.batch_size=128",
+      f"data.path={pusht_zarr}", "data.max_train_episodes=20", "train.num_steps=600", "train.batch_size=64",
       "train.ckpt_every=600", "train.log_every=300", "train.val_every=300", "optim.lr=1e-3",
       "model.width=64", "model.depth=2", "model.head_width=128", "model.head_depth=2",
       f"eval.num_envs={EPISODES}", f"eval.max_steps={MAX_STEPS}", "eval.record_episodes=2"])
@@ -102,18 +102,44 @@ def test_evaluate_cli_sweeps_checkpoints_and_noise_scales_in_one_graph(trained, 
   assert [(r["ckpt"], r["noise_scale"]) for r in rows] == [(str(workdir), 0.0), (str(workdir), 1.0)] * 2
   assert rows[0]["max_reward"] == rows[2]["max_reward"]  # same checkpoint, same scale, same episodes
   assert "4 variant(s) x 8 episodes in one graph" in capsys.readouterr().out
-  assert evaluate.main(["--ckpt", str(workdir), "--episodes", "8", "--samples", "1", "4",
-                        "--action-steps", "4", "--out", str(out)]) == 0
+  # one more graph (each compile is ~20 s here): the medoid of 4 chunks, re-planned every 4 steps; which
+  # (K, Ta) graphs a sweep builds is test_evaluate_cli_builds_one_graph_per_samples_and_action_steps's
+  assert evaluate.main(["--ckpt", str(workdir), "--episodes", "8", "--samples", "4", "--action-steps", "4",
+                        "--out", str(out)]) == 0
   short = json.loads(out.read_text())["rows"]
-  assert [(r["inference_samples"], r["action_steps"], r["episodes"]) for r in short] == [(1, 4, 8), (4, 4, 8)]
-  assert rows[1]["action_steps"] == 8  # the config's Ta
-  assert short[0]["max_reward"] != rows[1]["max_reward"]  # re-planning every 4 steps, not every 8
-  assert short[1]["max_reward"] != short[0]["max_reward"]  # other chunks run: the medoid of 4, not sample 0
+  assert [(r["inference_samples"], r["action_steps"], r["episodes"]) for r in short] == [(4, 4, 8)]
+  assert rows[1]["action_steps"] == 8 and rows[1]["inference_samples"] == 1  # the config's Ta and K
+  assert short[0]["max_reward"] != rows[1]["max_reward"]  # other chunks, executed 4 at a time
   with pytest.raises(SystemExit):
     evaluate.main(["--ckpt", str(workdir), "--samples", "0"])
   assert evaluate.main(["--ckpt", str(workdir), "--action-steps", "16"]) == 2  # > H - To + 1 = 15
   assert "at most 15 actions" in capsys.readouterr().err
   assert evaluate.main(["--ckpt", str(tmp_path / "none")]) == 2
+
+
+def test_evaluate_cli_builds_one_graph_per_samples_and_action_steps(trained, monkeypatch, tmp_path):
+  """The sweep's plan without compiling it: each (K, Ta) pair is one evaluate_params call (one graph) whose
+  policy draws K chunks and executes Ta actions, and every checkpoint x noise scale is a variant in each."""
+  _, _, _, workdir = trained
+  graphs = []
+
+  def fake_evaluate_params(pol, env, params_stack, num_episodes, key, max_steps, seed_start,
+                           noise_scale_K=None):
+    graphs.append((pol.inference_samples, pol.n_action_steps, len(noise_scale_K), num_episodes))
+    ones = np.ones(num_episodes, np.float32)
+    res = {"max_reward": ones * len(graphs) / 10, "success": ones * 0, "final_coverage": ones * 0,
+           "length": ones * max_steps, "nonfinite": ones * 0}
+    return [res] * len(noise_scale_K), {}, {"compile_s": 0.0, "run_s": 0.0}
+
+  monkeypatch.setattr(evaluate, "evaluate_params", fake_evaluate_params)
+  out = tmp_path / "plan.json"
+  assert evaluate.main(["--ckpt", str(workdir), "--episodes", "3", "--noise-scale", "0.5", "1",
+                        "--samples", "1", "4", "--action-steps", "4", "8", "--out", str(out)]) == 0
+  assert graphs == [(1, 4, 2, 3), (1, 8, 2, 3), (4, 4, 2, 3), (4, 8, 2, 3)]
+  rows = json.loads(out.read_text())["rows"]
+  assert [(r["inference_samples"], r["action_steps"], r["noise_scale"]) for r in rows] == [
+      (k, ta, s) for k in (1, 4) for ta in (4, 8) for s in (0.5, 1.0)]
+  assert [r["max_reward"]["mean"] for r in rows[::2]] == pytest.approx([0.1, 0.2, 0.3, 0.4])  # graph order
 
 
 def test_a_checkpoint_served_for_a_control_loop(trained):

@@ -29,6 +29,32 @@ def pytest_xdist_auto_num_workers(config) -> int:
   return max(1, min(os.cpu_count() or 1, MAX_WORKERS))
 
 
+def pytest_configure(config):
+  """One persistent XLA compilation cache for the whole run: the controller makes a fresh directory and
+  every xdist worker and test subprocess inherits it, so a graph that several tests build alike (a smoke
+  config's train step, the PushT rollout) compiles once per run. Fresh per run, so a run costs what CI's
+  clean checkout does; EJAX_TEST_XLA_CACHE=DIR keeps one across runs, =off disables it."""
+  if "JAX_COMPILATION_CACHE_DIR" in os.environ:
+    return
+  choice = os.environ.get("EJAX_TEST_XLA_CACHE", "")
+  if choice == "off":
+    return
+  if not choice:
+    import tempfile
+    choice = tempfile.mkdtemp(prefix="ejax-xla-cache-")
+    _FRESH_CACHE.append(choice)
+  os.environ["JAX_COMPILATION_CACHE_DIR"] = choice
+
+
+def pytest_unconfigure(config):
+  import shutil
+  for path in _FRESH_CACHE:  # only the process that made it (the controller) removes it, after the workers
+    shutil.rmtree(path, ignore_errors=True)
+
+
+_FRESH_CACHE: list[str] = []
+
+
 @pytest.fixture(scope="session")
 def pusht_zarr() -> pathlib.Path:
   return _need(pathlib.Path(os.environ.get("EJAX_PUSHT_ZARR", DEFAULT_PUSHT)), "PushT zarr")

@@ -29,6 +29,9 @@ def pytest_xdist_auto_num_workers(config) -> int:
   return max(1, min(os.cpu_count() or 1, MAX_WORKERS))
 
 
+_FRESH_CACHE: list[str] = []  # the cache directory this process made (the controller's), removed at the end
+
+
 def pytest_configure(config):
   """One persistent XLA compilation cache for the whole run: the controller makes a fresh directory and
   every xdist worker and test subprocess inherits it, so a graph that several tests build alike (a smoke
@@ -48,11 +51,8 @@ def pytest_configure(config):
 
 def pytest_unconfigure(config):
   import shutil
-  for path in _FRESH_CACHE:  # only the process that made it (the controller) removes it, after the workers
+  for path in _FRESH_CACHE:  # the controller's unconfigure runs after its workers have ended
     shutil.rmtree(path, ignore_errors=True)
-
-
-_FRESH_CACHE: list[str] = []
 
 
 @pytest.fixture(scope="session")

@@ -12,7 +12,9 @@ non-finite failure.
 Several checkpoints of one architecture, and several energy-noise scales (``--noise-scale 0.5 1``), are
 evaluated in one graph: ``vmap`` over stacked (params, noise scale) variants. ``--samples 1 8`` draws K
 chunks per re-plan and runs their medoid (``Policy.chunk``), and ``--action-steps 4 8`` executes Ta actions
-of each chunk before re-planning (Diffusion Policy: 8); one graph per (K, Ta).
+of each chunk before re-planning (Diffusion Policy: 8); one graph per (K, Ta). ``--diagnose DIR`` writes
+where the first checkpoint fails (``ejax.diagnose``: a per-episode CSV, the starts coloured by score, videos
+of the worst episodes), recorded in the same graph as its scores.
 
 Episodes are split over every device (``ejax.sharding``: initial states on the ``data`` axis, params
 replicated; counts padded to a multiple of the device count, the padding's results dropped).
@@ -217,12 +219,30 @@ def parse_args(argv):
                  help="actions executed per chunk before re-planning (each Ta its own graph; default: the "
                       "config's data.n_action_steps)")
   p.add_argument("--out", default=None, help="write the summary JSON here")
+  p.add_argument("--diagnose", default=None, metavar="DIR",
+                 help="where the first checkpoint fails (ejax.diagnose): per-episode CSV, a map of the "
+                      "starts coloured by score, videos of the worst episodes")
+  p.add_argument("--videos", type=int, default=8, help="with --diagnose: the N worst episodes as MP4")
   args = p.parse_args(argv)
+  if args.videos < 0:
+    p.error(f"--videos takes a count >= 0, got {args.videos}")
   if args.samples and min(args.samples) < 1:
     p.error(f"--samples takes positive counts, got {args.samples}")
   if args.action_steps and min(args.action_steps) < 1:
     p.error(f"--action-steps takes positive counts, got {args.action_steps}")
   return args
+
+
+def write_diagnosis(args, env, results: dict, trace: dict, episodes: int, k: int, ta: int) -> None:
+  from ejax import diagnose, report
+  seeds_N = np.arange(args.seed_start, args.seed_start + episodes)
+  caption = (f"{args.ckpt[0]}, noise {args.noise_scale[0]}, K {k}, Ta {ta}, {episodes} episodes from seed "
+             f"{args.seed_start}; {report.device_name()}, commit {report.git_commit()}")
+  summary = diagnose.write(args.diagnose, env, seeds_N, initial_states(episodes, args.seed_start, env),
+                           results, trace, args.videos, caption)
+  counts = ", ".join(f"{name} {n}" for name, n in summary["bands"].items())
+  print(f"diagnosis of {args.ckpt[0]} (noise {args.noise_scale[0]}, K {k}, Ta {ta}) in {args.diagnose}: "
+        f"{counts}; {len(summary['videos'])} videos of the worst")
 
 
 def main(argv=None) -> int:
@@ -259,10 +279,14 @@ def main(argv=None) -> int:
   for k in args.samples or [pol.inference_samples]:
     for ta in args.action_steps or [pol.n_action_steps]:
       pol_k = dataclasses.replace(pol, inference_samples=k, n_action_steps=ta)
-      per_variant, _, timing = evaluate_params(pol_k, env, params_stack, episodes,
-                                               jax.random.key(args.seed), cfg.eval.max_steps, args.seed_start,
-                                               noise_scale_K=noise_scale_K)
+      diagnose_here = bool(args.diagnose) and not timings  # the first (K, Ta) graph records every episode
+      per_variant, trace, timing = evaluate_params(pol_k, env, params_stack, episodes,
+                                                   jax.random.key(args.seed), cfg.eval.max_steps,
+                                                   args.seed_start, noise_scale_K=noise_scale_K,
+                                                   record=episodes if diagnose_here else 0)
       timings.append(dict(timing, inference_samples=k, action_steps=ta))
+      if diagnose_here:
+        write_diagnosis(args, env, per_variant[0], trace, episodes, k, ta)
       for (ckpt, rec, scale, _), res in zip(runs, per_variant):
         s = summarize(res)
         rows.append({"ckpt": ckpt, "step": rec["step"], "noise_scale": scale, "inference_samples": k,

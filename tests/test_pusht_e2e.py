@@ -1,6 +1,7 @@
 """PushT end to end on CPU: train on the real demonstrations, evaluate through the same compiled rollout,
 beat random actions, and leave a readable run directory (report, plot, videos, MCAP)."""
 
+import csv
 import json
 
 import cv2
@@ -104,12 +105,27 @@ def test_evaluate_cli_sweeps_checkpoints_and_noise_scales_in_one_graph(trained, 
   assert "4 variant(s) x 8 episodes in one graph" in capsys.readouterr().out
   # one more graph (each compile is ~20 s here): the medoid of 4 chunks, re-planned every 4 steps; which
   # (K, Ta) graphs a sweep builds is test_evaluate_cli_builds_one_graph_per_samples_and_action_steps's
+  # and that graph records every episode for the diagnosis (ejax.diagnose)
+  diag = tmp_path / "diag"
   assert evaluate.main(["--ckpt", str(workdir), "--episodes", "8", "--samples", "4", "--action-steps", "4",
-                        "--out", str(out)]) == 0
+                        "--out", str(out), "--diagnose", str(diag), "--videos", "2"]) == 0
   short = json.loads(out.read_text())["rows"]
   assert [(r["inference_samples"], r["action_steps"], r["episodes"]) for r in short] == [(4, 4, 8)]
   assert rows[1]["action_steps"] == 8 and rows[1]["inference_samples"] == 1  # the config's Ta and K
   assert short[0]["max_reward"] != rows[1]["max_reward"]  # other chunks, executed 4 at a time
+  with open(diag / "episodes.csv") as f:
+    table = list(csv.DictReader(f))
+  assert [int(r["seed"]) for r in table] == list(range(100000, 100008))
+  np.testing.assert_allclose([float(r["block_x"]) for r in table], evaluate.initial_states(8)[:, 2])
+  mr = np.array([float(r["max_reward"]) for r in table])
+  assert mr.mean() == pytest.approx(short[0]["max_reward"]["mean"], abs=1e-5)
+  summary = json.loads((diag / "diagnosis.json").read_text())
+  assert sum(summary["bands"].values()) == 8
+  assert [w["episode"] for w in summary["worst"]] == list(np.argsort(mr, kind="stable")[:2])
+  assert cv2.imread(str(diag / "starts.png")) is not None
+  for w, name in zip(summary["worst"], summary["videos"]):
+    frames = int(cv2.VideoCapture(str(diag / name)).get(cv2.CAP_PROP_FRAME_COUNT))
+    assert frames == int(float(table[w["episode"]]["length"])) + 1  # that episode: its start, then each step
   with pytest.raises(SystemExit):
     evaluate.main(["--ckpt", str(workdir), "--samples", "0"])
   assert evaluate.main(["--ckpt", str(workdir), "--action-steps", "16"]) == 2  # > H - To + 1 = 15
@@ -124,7 +140,7 @@ def test_evaluate_cli_builds_one_graph_per_samples_and_action_steps(trained, mon
   graphs = []
 
   def fake_evaluate_params(pol, env, params_stack, num_episodes, key, max_steps, seed_start,
-                           noise_scale_K=None):
+                           noise_scale_K=None, record=0):
     graphs.append((pol.inference_samples, pol.n_action_steps, len(noise_scale_K), num_episodes))
     ones = np.ones(num_episodes, np.float32)
     res = {"max_reward": ones * len(graphs) / 10, "success": ones * 0, "final_coverage": ones * 0,

@@ -67,6 +67,31 @@ class PushT:
     if self.pixels:
       self.observation_shapes["pixels"] = (self.pixel_size, self.pixel_size, 3)
 
+  # what ejax.diagnose labels and maps: the initial-state vector's columns, the block's start, the scene
+  initial_state_names = ("agent_x", "agent_y", "block_x", "block_y", "block_angle")
+  workspace = (0.0, 512.0)
+  goal_position = geometry.GOAL_POSE[:2]
+
+  @staticmethod
+  def start_positions(init_states_Nx5) -> np.ndarray:
+    """Where the block starts, (N, 2) px."""
+    return np.asarray(init_states_Nx5)[:, 2:4]
+
+  @staticmethod
+  def trace_features(initial_Nx5, states_TxNx5, length_N) -> dict[str, np.ndarray]:
+    """What each recorded episode did (host side, over its steps until done): how far the block got from
+    its start (px) and turned (rad), how far the agent travelled (px), and the block's closest approach
+    to the goal position (px). A block that never moved was never pushed."""
+    states = np.concatenate([np.asarray(initial_Nx5)[None], np.asarray(states_TxNx5)], 0)  # (T+1, N, 5)
+    live_TxN = np.arange(states.shape[0])[:, None] <= np.asarray(length_N)[None, :]
+    start = states[:1]
+    moved = np.where(live_TxN, np.hypot(*(states[..., 2:4] - start[..., 2:4]).transpose(2, 0, 1)), 0)
+    turned = np.where(live_TxN, np.abs(states[..., 4] - start[..., 4]), 0)
+    step = np.hypot(*np.diff(states[..., :2], axis=0).transpose(2, 0, 1)) * live_TxN[1:]
+    goal = np.hypot(states[..., 2] - geometry.GOAL_POSE[0], states[..., 3] - geometry.GOAL_POSE[1])
+    return {"block_moved_px": moved.max(0), "block_turned_rad": turned.max(0),
+            "agent_travel_px": step.sum(0), "block_goal_min_px": np.where(live_TxN, goal, np.inf).min(0)}
+
   # -- reset ---------------------------------------------------------------------------------------
   def sample_initial_state(self, key) -> jax.Array:
     """The reference's reset distribution (DP): integer agent xy in [50, 450), integer block xy in

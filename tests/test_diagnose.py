@@ -1,0 +1,71 @@
+"""ejax.diagnose on hand-made results: bands, the worst episodes, the table and the map."""
+
+import csv
+import json
+
+import cv2
+import numpy as np
+import pytest
+
+from ejax import diagnose
+from envs.pusht import env as pusht_env
+
+RESULTS = {"max_reward": np.array([0.05, 1.0, 0.5, 0.95, 0.0, 1.0]),
+           "success": np.array([0, 1, 0, 0, 0, 1], np.float32),
+           "final_coverage": np.array([0.0, 0.97, 0.4, 0.9, 0.0, 0.99]),
+           "length": np.array([300, 120, 300, 300, 300, 80])}
+
+
+def test_bands_and_worst_by_hand():
+  assert diagnose.bands(RESULTS) == {"never_scored": 2, "partial": 1, "close": 1, "success": 2}
+  assert list(diagnose.worst(RESULTS["max_reward"], 3)) == [4, 0, 2]
+  assert list(diagnose.worst(np.array([0.2, 0.1, 0.1]), 2)) == [1, 2]  # ties in episode order
+
+
+def test_write_table_map_and_summary_without_videos(tmp_path):
+  init = pusht_env.PushT.initial_states(6)
+  seeds = np.arange(100000, 100006)
+  summary = diagnose.write(tmp_path, pusht_env.PushT, seeds, init, RESULTS, None, 2, caption="test")
+  with open(tmp_path / "episodes.csv") as f:
+    rows = list(csv.DictReader(f))
+  assert list(rows[0]) == ["episode", "seed", "agent_x", "agent_y", "block_x", "block_y", "block_angle",
+                           "max_reward", "success", "final_coverage", "length"]
+  assert [int(r["seed"]) for r in rows] == list(seeds)
+  np.testing.assert_allclose([float(r["block_y"]) for r in rows], init[:, 3], rtol=1e-5)
+  assert [float(r["max_reward"]) for r in rows] == pytest.approx(RESULTS["max_reward"])
+  assert summary == json.loads((tmp_path / "diagnosis.json").read_text())
+  assert [w["episode"] for w in summary["worst"]] == [4, 0] and summary["videos"] == []  # no trace, no video
+  img = cv2.imread(str(tmp_path / "starts.png"))
+  assert img is not None and img.shape[1] > img.shape[0]  # histogram and map side by side
+
+
+def test_pusht_trace_features_by_hand():
+  # two episodes of 3 steps: the first pushes the block 30 px right and turns it 0.5 rad, then ends (length
+  # 2: its third step is after done and must not count); the second never touches the block
+  initial = np.array([[100, 100, 200, 200, 0.0], [50, 50, 300, 300, 1.0]])
+  states = np.array([
+      [[110, 100, 210, 200, 0.2], [50, 60, 300, 300, 1.0]],
+      [[140, 100, 230, 200, 0.5], [50, 80, 300, 300, 1.0]],
+      [[400, 100, 500, 200, 3.0], [50, 80, 300, 300, 1.0]],
+  ], np.float64)
+  f = pusht_env.PushT.trace_features(initial, states, np.array([2, 3]))
+  np.testing.assert_allclose(f["block_moved_px"], [30.0, 0.0])
+  np.testing.assert_allclose(f["block_turned_rad"], [0.5, 0.0])
+  np.testing.assert_allclose(f["agent_travel_px"], [40.0, 30.0])
+  np.testing.assert_allclose(f["block_goal_min_px"], [np.hypot(26, 56), np.hypot(44, 44)])
+
+
+def test_trace_features_become_columns_and_band_medians(tmp_path):
+  init = pusht_env.PushT.initial_states(2)
+  states = np.repeat(init[None], 4, 0)
+  states[1:, 1, 2] += 10.0  # the second episode's block moves 10 px and stays
+  trace = {"initial_state": init, "state": states, "done": np.zeros((4, 2), bool)}
+  res = {"max_reward": np.array([0.0, 1.0]), "success": np.array([0.0, 1.0]),
+         "final_coverage": np.zeros(2), "length": np.array([4, 4])}
+  summary = diagnose.write(tmp_path, pusht_env.PushT, np.arange(2), init, res, trace, 0)
+  with open(tmp_path / "episodes.csv") as f:
+    rows = list(csv.DictReader(f))
+  assert [float(r["block_moved_px"]) for r in rows] == pytest.approx([0.0, 10.0], abs=1e-4)
+  assert summary["band_medians"]["never_scored"]["block_moved_px"] == 0.0
+  assert summary["band_medians"]["success"]["block_moved_px"] == pytest.approx(10.0, abs=1e-4)
+  assert summary["videos"] == []  # none asked for

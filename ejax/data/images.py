@@ -65,6 +65,9 @@ def read_frames(cfg, episode_ids: list[int]) -> np.ndarray:
 
 def build(cfg):
   """-> (train ImageWindowData, val ImageWindowData, stats, info)."""
+  if getattr(cfg, "augment", ""):
+    raise ValueError(f"data.augment={cfg.augment!r} copies low-dim episodes only; an image policy's frames "
+                     "would not match the copies (set data.augment='')")
   train, val, stats, info = lowdim.build(cfg)
   train_img = read_frames(cfg, info["train_episodes"])
   val_img = read_frames(cfg, info["val_episodes"]) if info["val_episodes"] else train_img[:0]

@@ -17,6 +17,8 @@ optional fields:
   val_set           "complement" (default, Diffusion Policy: every episode not trained on) | "held_out"
   stats_on          "train" (default) | "all" (Diffusion Policy fits its normaliser on every episode)
   allow_missing_chunks  zarr only: accept absent chunk files (see zarr_replay.read); default False
+  augment           comma-separated dataset augmentations (ejax.data.augment), e.g. "pusht_mirror": a
+                    transformed copy of every training episode each; default "" = none
 
 Each split's WindowData holds only that split's steps, re-indexed, so training data contains no
 validation step at all.
@@ -27,7 +29,7 @@ from __future__ import annotations
 import numpy as np
 
 from ejax.data import episodes as episodes_lib
-from ejax.data import errors, normalize, obs_spec, robomimic_hdf5, sequence, split, windows
+from ejax.data import augment, errors, normalize, obs_spec, robomimic_hdf5, sequence, split, windows
 
 _NORMALISED_TOL = 1e-5  # float32 rounding of x * scale + offset at the range ends
 
@@ -70,9 +72,9 @@ def read(cfg) -> tuple[episodes_lib.Dataset, dict[str, np.ndarray], np.ndarray]:
   return ds, obs, act.reshape(len(act), -1)
 
 
-def _windows(ds: episodes_lib.Dataset, mask_E: np.ndarray, obs_NxO, act_NxA, stats, cfg):
-  sub_ends = np.cumsum(ds.lengths[mask_E]).astype(np.int64)
-  step_mask = np.repeat(mask_E, ds.lengths)
+def _windows(lengths_E: np.ndarray, mask_E: np.ndarray, obs_NxO, act_NxA, stats, cfg):
+  sub_ends = np.cumsum(lengths_E[mask_E]).astype(np.int64)
+  step_mask = np.repeat(mask_E, lengths_E)
   pad_before, pad_after = sequence.padding(cfg.horizon, cfg.obs_horizon, cfg.n_action_steps)
   win = sequence.window_table(sub_ends, cfg.horizon, pad_before, pad_after)
   obs = normalize.normalize(obs_NxO[step_mask], stats["obs"]).astype(np.float32)
@@ -86,21 +88,26 @@ def build(cfg) -> tuple[windows.WindowData, windows.WindowData, dict, dict]:
     raise ValueError(f"need 1 <= obs_horizon, n_action_steps <= horizon; got To={cfg.obs_horizon}, "
                      f"Ta={cfg.n_action_steps}, H={cfg.horizon}")
   ds, obs, act_NxA = read(cfg)
-  obs_NxO = obs_spec.select(obs, cfg.obs_keys, batch_ndim=1).astype(np.float32)
-  act_NxA = act_NxA.astype(np.float32)
-
   masks = split.split(ds.num_episodes, cfg.val_ratio, _get(cfg, "max_train_episodes"), cfg.split_seed,
                       _get(cfg, "val_set", "complement"))
   if not masks.train.any():
     raise errors.DataError(cfg.path, f"split leaves no training episode out of {ds.num_episodes}")
+  lengths_E, train_E, val_E = ds.lengths, masks.train, masks.val
+  names = tuple(n.strip() for n in str(_get(cfg, "augment", "") or "").split(",") if n.strip())
+  if names:  # copies of the training episodes, appended: they train, never validate
+    lengths_E, obs, act_NxA, copy_of = augment.apply(names, lengths_E, obs, act_NxA, masks.train)
+    copies = np.arange(len(lengths_E)) >= ds.num_episodes
+    train_E, val_E = masks.train[copy_of] | copies, masks.val[copy_of] & ~copies
+  obs_NxO = obs_spec.select(obs, cfg.obs_keys, batch_ndim=1).astype(np.float32)
+  act_NxA = act_NxA.astype(np.float32)
   stats_on = _get(cfg, "stats_on", "train")
   if stats_on not in ("train", "all"):
     raise ValueError(f"stats_on must be 'train' or 'all', got {stats_on!r}")
-  fit_steps = np.repeat(masks.train, ds.lengths) if stats_on == "train" else slice(None)
+  fit_steps = np.repeat(train_E, lengths_E) if stats_on == "train" else slice(None)
   stats = {"obs": normalize.fit(obs_NxO[fit_steps]), "action": normalize.fit(act_NxA[fit_steps])}
 
-  train_np = _windows(ds, masks.train, obs_NxO, act_NxA, stats, cfg)
-  val_np = _windows(ds, masks.val, obs_NxO, act_NxA, stats, cfg)
+  train_np = _windows(lengths_E, train_E, obs_NxO, act_NxA, stats, cfg)
+  val_np = _windows(lengths_E, val_E, obs_NxO, act_NxA, stats, cfg)
   if len(train_np[2]) == 0:
     lens = ds.lengths[masks.train]
     raise errors.DataError(cfg.path, f"no training window of horizon {cfg.horizon} fits the training "
@@ -114,6 +121,8 @@ def build(cfg) -> tuple[windows.WindowData, windows.WindowData, dict, dict]:
       "source": ds.source,
       "num_episodes": ds.num_episodes,
       "num_train_episodes": int(masks.train.sum()),
+      "augment": ",".join(names),
+      "num_train_episodes_augmented": int(train_E.sum()),
       "num_val_episodes": int(masks.val.sum()),
       "num_held_out_episodes": int(masks.held_out.sum()),
       "num_train_windows": int(len(train_np[2])),

@@ -8,6 +8,8 @@ import pathlib
 import numpy as np
 import pytest
 
+from ejax import config
+
 REPO = pathlib.Path(__file__).resolve().parents[1]
 
 
@@ -212,3 +214,28 @@ def test_chunk_coherence_rows(tmp_path):
   assert row["variant"] == "shared" and row["overrides"] == ["model.noise_per_step=False"]
   assert 0 <= row["single_mode"] <= 1 and row["chunks"] == 50
   assert row["independent_steps_would_give"] == pytest.approx(0.3 ** 4 + 0.7 ** 4)
+
+
+def test_failure_starts_bins_episodes_by_where_the_block_starts(tmp_path, pusht_zarr, capsys):
+  fs = script("failure_starts")
+  train_xy = fs.training_starts(str(pusht_zarr), config.load("pusht"))
+  assert train_xy.shape == (90, 2)  # DP's 90 training episodes
+  central = train_xy[np.minimum.reduce([*train_xy.T, *(512 - train_xy).T]) >= 200][0]
+  # by hand: side distances 110, >= 200 (on a training start: distance 0, the lowest quartile), 140
+  xy = np.array([[256.0, 110.0], central, [300.0, 140.0]])
+  csv_path = tmp_path / "episodes.csv"
+  with open(csv_path, "w") as f:
+    f.write("episode,seed,block_x,block_y,max_reward\n")
+    for i, ((x, y), r) in enumerate(zip(xy, [0.0, 1.0, 0.5])):
+      f.write(f"{i},{100000 + i},{x},{y},{r}\n")
+  out = tmp_path / "fs.json"
+  assert fs.main(["--episodes", str(csv_path), "--zarr", str(pusht_zarr), "--out", str(out)]) == 0
+  rows = json.loads(out.read_text())["rows"]
+  side = {r["bin"]: (r["episodes"], r["score"], r["never_scored"]) for r in rows if "side (px)" in r["by"]}
+  assert side == {"< 125": (1, 0.0, 1.0), "125-150": (1, 0.5, 0.0), ">= 200": (1, 1.0, 0.0)}
+  data = [r for r in rows if "training start (px" in r["by"]]
+  assert data[0]["bin"].startswith("< ") and data[0]["score"] == 1.0  # the one on a training start
+  assert sum(r["episodes"] for r in rows if r["by"].startswith("both")) == 3
+  (tmp_path / "bad.csv").write_text("episode,seed,max_reward\n0,1,0.5\n")
+  assert fs.main(["--episodes", str(tmp_path / "bad.csv"), "--zarr", str(pusht_zarr)]) == 2
+  assert "block_x" in capsys.readouterr().err

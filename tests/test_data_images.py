@@ -28,3 +28,21 @@ def test_image_windows_align_with_recorded_frames(pusht_zarr):
   np.testing.assert_allclose((np.asarray(batch["obs"]) - agent_px["offset"]) / agent_px["scale"],
                              raw.data["state"][steps][..., :2], atol=1e-3)
   assert val.img_TxHxWxC.shape[0] == val.lowdim.obs_TxO.shape[0]
+
+
+def test_mirrored_copies_come_with_mirrored_frames(pusht_zarr):
+  """data.augment=pusht_mirror on the image pipeline: every training step's mirrored copy sees the mirrored
+  frame and the mirrored agent position, row for row."""
+  from envs.pusht import mirror
+  cfg = ml_collections.ConfigDict(dict(
+      format="zarr", path=str(pusht_zarr), obs_keys=("state[0:2]",), action_key="action", obs_horizon=2,
+      horizon=16, n_action_steps=8, val_ratio=0.02, max_train_episodes=2, split_seed=42, filter_key="",
+      val_set="held_out", image_key="img", augment="pusht_mirror"))
+  train, val, stats, info = images.build(cfg)
+  n = info["num_train_steps"] // 2
+  assert info["num_train_episodes_augmented"] == 4 and train.img_TxHxWxC.shape[0] == 2 * n
+  img = np.asarray(train.img_TxHxWxC)
+  np.testing.assert_array_equal(img[n:], mirror.mirror_frames(img[:n]))
+  agent = (np.asarray(train.lowdim.obs_TxO) - stats["obs"]["offset"]) / stats["obs"]["scale"]
+  np.testing.assert_allclose(agent[n:], mirror.mirror_xy(agent[:n]), atol=1e-3)
+  assert val.img_TxHxWxC.shape[0] == val.lowdim.obs_TxO.shape[0]  # validation unchanged

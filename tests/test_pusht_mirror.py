@@ -37,6 +37,22 @@ def test_keypoints_np_matches_the_envs_keypoints():
     np.testing.assert_allclose(kp, geometry.keypoints(jnp.asarray(p)), atol=1e-3)
 
 
+def test_mirrored_frames_are_what_the_renderer_draws_of_the_mirrored_scene(pusht_zarr):
+  import zarr
+
+  from envs.pusht import raster
+  root = zarr.open_group(str(pusht_zarr), mode="r")
+  state, recorded = np.asarray(root["data/state"][::2000]), np.asarray(root["data/img"][::2000])
+  render = jax.jit(jax.vmap(raster.render))
+  drawn_mirrored = np.asarray(render(jnp.asarray(mirror.mirror_state(state), jnp.float32)), np.float64)
+  drawn = np.asarray(render(jnp.asarray(state, jnp.float32)))
+  # only single edge pixels differ (ties on a boundary): measured MAE 0.39 per pixel-channel (0..255)
+  assert np.abs(drawn_mirrored - mirror.mirror_frames(drawn)).mean() < 1.0
+  assert np.abs(drawn_mirrored - np.swapaxes(drawn, 1, 2)).mean() > 5.0  # a wrong map is far off
+  # a recorded frame mirrored is as good an observation of the mirrored scene (measured MAE 0.54)
+  assert np.abs(drawn_mirrored - mirror.mirror_frames(recorded)).mean() < 1.5
+
+
 def test_mjx_dynamics_commute_with_the_mirror(pusht_env, pusht_zarr):
   """A recorded push replayed from its start and from the mirrored start with mirrored actions: the
   mirrored run is the original's mirror image (the 1 px wall offset is far from this block)."""

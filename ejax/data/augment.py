@@ -1,11 +1,11 @@
 """Dataset-level augmentations: a transformed copy of every training episode, added before windowing.
 
-``cfg.data.augment`` names them, comma-separated (default "": none). Each maps one episode's raw observations by key and its
-actions to the transformed episode's, and must keep the task's physics and success test, so a copy is a
-demonstration the env could have produced:
+``cfg.data.augment`` names them, comma-separated (default "": none). Each maps one episode's raw
+observations by key and its actions to the transformed episode's, and must keep the task's physics and
+success test, so a copy is a demonstration the env could have produced:
 
   pusht_mirror   PushT reflected across the goal T's axis (``envs.pusht.mirror``): 90 training episodes
-                 become 180. Low-dim keys only.
+                 become 180; camera frames are mirrored too (``frames``), for image policies.
 
 Validation episodes are never copied: the validation loss stays comparable across runs.
 """
@@ -17,15 +17,33 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-# name -> "module:function" of (obs dict key -> (n, ...), actions (n, A)) -> (obs dict, actions)
-AUGMENTATIONS = {"pusht_mirror": "envs.pusht.mirror:mirror_obs"}
+# name -> "module:function" of
+#   obs:    (obs dict key -> (n, ...), actions (n, A)) -> (obs dict, actions)
+#   frames: uint8 (n, H, W, C) -> the same episodes' transformed frames (absent: no image policy can use it)
+AUGMENTATIONS = {"pusht_mirror": {"obs": "envs.pusht.mirror:mirror_obs",
+                                  "frames": "envs.pusht.mirror:mirror_frames"}}
 
 
-def resolve(name: str) -> Callable:
+def resolve(name: str, part: str = "obs") -> Callable:
   if name not in AUGMENTATIONS:
     raise ValueError(f"unknown data.augment {name!r}; known: {', '.join(sorted(AUGMENTATIONS))}")
-  module, fn = AUGMENTATIONS[name].split(":")
+  if part not in AUGMENTATIONS[name]:
+    raise ValueError(f"data.augment {name!r} cannot transform {part} (it has {sorted(AUGMENTATIONS[name])})")
+  module, fn = AUGMENTATIONS[name][part].split(":")
   return getattr(importlib.import_module(module), fn)
+
+
+def names(spec) -> tuple[str, ...]:
+  """cfg.data.augment ("a,b", "" or absent) -> ("a", "b")."""
+  return tuple(n.strip() for n in str(spec or "").split(",") if n.strip())
+
+
+def frames(names_: Sequence[str], train_frames_NxHxWxC: np.ndarray) -> np.ndarray:
+  """The training frames in the row order ``apply`` gives the training steps: originals, then one
+  transformed copy per name."""
+  fns = [resolve(n, "frames") for n in names_]
+  return np.concatenate([train_frames_NxHxWxC] + [np.asarray(fn(train_frames_NxHxWxC), np.uint8)
+                                                   for fn in fns])
 
 
 def apply(names: Sequence[str], lengths_E: np.ndarray, obs: dict[str, np.ndarray], act_NxA: np.ndarray,

@@ -16,7 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ejax.data import errors, lowdim, windows
+from ejax.data import augment, errors, lowdim, windows
 
 
 @flax.struct.dataclass
@@ -65,11 +65,11 @@ def read_frames(cfg, episode_ids: list[int]) -> np.ndarray:
 
 def build(cfg):
   """-> (train ImageWindowData, val ImageWindowData, stats, info)."""
-  if getattr(cfg, "augment", ""):
-    raise ValueError(f"data.augment={cfg.augment!r} copies low-dim episodes only; an image policy's frames "
-                     "would not match the copies (set data.augment='')")
+  names = augment.names(getattr(cfg, "augment", ""))
+  for name in names:
+    augment.resolve(name, "frames")  # before any reading: an augmentation without frames cannot serve here
   train, val, stats, info = lowdim.build(cfg)
-  train_img = read_frames(cfg, info["train_episodes"])
+  train_img = augment.frames(names, read_frames(cfg, info["train_episodes"]))  # lowdim's copy order
   val_img = read_frames(cfg, info["val_episodes"]) if info["val_episodes"] else train_img[:0]
   info = dict(info, image_shape=list(train_img.shape[1:]))
   return attach(train, train_img), attach(val, val_img), stats, info

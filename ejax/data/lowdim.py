@@ -28,8 +28,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ejax.data import episodes as episodes_lib
 from ejax.data import augment, errors, normalize, obs_spec, robomimic_hdf5, sequence, split, windows
+from ejax.data import episodes as episodes_lib
 
 _NORMALISED_TOL = 1e-5  # float32 rounding of x * scale + offset at the range ends
 
@@ -93,7 +93,7 @@ def build(cfg) -> tuple[windows.WindowData, windows.WindowData, dict, dict]:
   if not masks.train.any():
     raise errors.DataError(cfg.path, f"split leaves no training episode out of {ds.num_episodes}")
   lengths_E, train_E, val_E = ds.lengths, masks.train, masks.val
-  names = tuple(n.strip() for n in str(_get(cfg, "augment", "") or "").split(",") if n.strip())
+  names = augment.names(_get(cfg, "augment", ""))
   if names:  # copies of the training episodes, appended: they train, never validate
     lengths_E, obs, act_NxA, copy_of = augment.apply(names, lengths_E, obs, act_NxA, masks.train)
     copies = np.arange(len(lengths_E)) >= ds.num_episodes

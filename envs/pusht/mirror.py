@@ -9,8 +9,9 @@ pi/2 - angle). Two things are not exactly symmetric: the walls (7 and 504 px, ce
 mirrored wall is 1 px off) and nothing else the policy sees (Diffusion Policy's 9 keypoints are not a
 symmetric set, but they are recomputed from the mirrored pose, as the env computes them).
 
-``mirror_obs`` maps a demonstration's raw observation keys; the data pipeline's ``pusht_mirror``
-augmentation (``ejax.data.augment``) adds a mirrored copy of every training episode.
+``mirror_obs`` maps a demonstration's raw low-dim observation keys and ``mirror_frames`` its camera frames
+(the 96 px frame's pixel grid is symmetric too); the data pipeline's ``pusht_mirror`` augmentation
+(``ejax.data.augment``) adds a mirrored copy of every training episode, frames included for image policies.
 """
 
 from __future__ import annotations
@@ -53,12 +54,18 @@ def keypoints_np(pose_Nx3: np.ndarray) -> np.ndarray:
   return np.stack([x, y], -1)
 
 
+def mirror_frames(img_NxHxWxC: np.ndarray) -> np.ndarray:
+  """(..., H, W, C) frames of the scene (rows = y, columns = x, square) -> the mirrored scene's frames:
+  pixel (row, col) moves to (W - 1 - col, H - 1 - row), a transpose of the half-turned image."""
+  img = np.asarray(img_NxHxWxC)
+  return np.ascontiguousarray(np.swapaxes(img[..., ::-1, ::-1, :], -3, -2))
+
+
 def mirror_obs(obs: Mapping[str, np.ndarray], action_NxA: np.ndarray) -> tuple[dict, np.ndarray]:
   """A demonstration's raw PushT observations by key and its (N, 2) absolute-target actions, mirrored.
 
   Keys: ``state`` (N, 5), ``keypoint`` (N, 9, 2) (recomputed from the mirrored state, so ``state`` must be
-  among the keys), ``agent_pos`` (N, 2). Any other key raises: frames would need the image flipped with the
-  same reflection, which is not done here."""
+  among the keys), ``agent_pos`` (N, 2). Any other key raises (frames go through ``mirror_frames``)."""
   unknown = sorted(set(obs) - set(MIRRORED_KEYS))
   if unknown:
     raise ValueError(f"pusht_mirror cannot mirror observation keys {unknown}; it mirrors "

@@ -69,7 +69,7 @@ def trace_features(env, trace: Mapping | None) -> dict[str, np.ndarray]:
   PushT: how far the block moved and turned, the agent's travel), or nothing."""
   if not trace or not hasattr(env, "trace_features"):
     return {}
-  length_N = np.array([record.episode_length(trace["done"][:, k]) for k in range(trace["done"].shape[1])])
+  length_N = record.episode_lengths(trace["done"])
   return {k: np.asarray(v) for k, v in
           env.trace_features(trace["initial_state"], trace["state"], length_N).items()}
 

@@ -28,10 +28,15 @@ STEP_SCHEMA = {
 }
 
 
+def episode_lengths(done_TxN: np.ndarray) -> np.ndarray:
+  """(N,) steps until (and including) each episode's first done; the whole trace if never done."""
+  done = np.asarray(done_TxN, bool)
+  return np.where(done.any(0), done.argmax(0) + 1, done.shape[0])
+
+
 def episode_length(done_T: np.ndarray) -> int:
   """Steps until (and including) the first done; the whole trace if never done."""
-  hits = np.nonzero(done_T)[0]
-  return int(hits[0]) + 1 if len(hits) else len(done_T)
+  return int(episode_lengths(np.asarray(done_T)[:, None])[0])
 
 
 def write_mp4(frames_TxHxWx3: np.ndarray, path: str | pathlib.Path, fps: int = 10) -> pathlib.Path:

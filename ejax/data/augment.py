@@ -54,11 +54,12 @@ def apply(names: Sequence[str], lengths_E: np.ndarray, obs: dict[str, np.ndarray
   lengths_E = np.asarray(lengths_E, np.int64)
   step_train = np.repeat(np.asarray(train_E, bool), lengths_E)
   train_idx = np.nonzero(train_E)[0]
+  train_obs, train_act = {k: v[step_train] for k, v in obs.items()}, act_NxA[step_train]
   out_obs = {k: [v] for k, v in obs.items()}
   out_act, out_len, copy_of = [act_NxA], [lengths_E], [np.arange(len(lengths_E))]
   for fn in fns:
-    o, a = fn({k: v[step_train] for k, v in obs.items()}, act_NxA[step_train])
-    if set(o) != set(obs) or len(a) != step_train.sum():
+    o, a = fn(train_obs, train_act)
+    if set(o) != set(obs) or len(a) != len(train_act):
       raise AssertionError(f"augmentation {fn.__name__} changed the keys or the step count")
     for k in obs:
       out_obs[k].append(np.asarray(o[k], obs[k].dtype))

@@ -45,13 +45,10 @@ def mirror_state(state_Nx5: np.ndarray) -> np.ndarray:
 
 
 def keypoints_np(pose_Nx3: np.ndarray) -> np.ndarray:
-  """(N, 9, 2) Diffusion Policy's keypoints of N poses (host side, float64 maths)."""
-  pose = np.asarray(pose_Nx3, np.float64)
-  c, s = np.cos(pose[:, 2]), np.sin(pose[:, 2])
-  local = geometry.DP_KEYPOINTS_9x2
-  x = local[None, :, 0] * c[:, None] - local[None, :, 1] * s[:, None] + pose[:, None, 0]
-  y = local[None, :, 0] * s[:, None] + local[None, :, 1] * c[:, None] + pose[:, None, 1]
-  return np.stack([x, y], -1)
+  """(N, 9, 2) Diffusion Policy's keypoints of N poses, as the env computes them (``geometry.keypoints``)."""
+  import jax
+  import jax.numpy as jnp
+  return np.asarray(jax.vmap(geometry.keypoints)(jnp.asarray(pose_Nx3, jnp.float32)))
 
 
 def mirror_frames(img_NxHxWxC: np.ndarray) -> np.ndarray:

@@ -8,7 +8,7 @@ writes, for the first checkpoint at the first noise scale of the evaluation (its
                            final coverage, length, and what the env reads from its trace (PushT: how far
                            the block moved and turned, how far the agent travelled)
     DIR/diagnosis.json     episodes per score band (never scored / partial / close / success), each band's
-                           median trace features, and the worst episodes
+                           median trace features, and the NUM_LISTED (20) or N worst episodes
     DIR/starts.png         the max-reward histogram; where the env says where its object starts (PushT: the
                            block), a map of the starts coloured by max reward, the goal marked
     DIR/worst/rank00_episode0123.mp4 ...   the N lowest-scoring episodes, rendered from the same
@@ -34,6 +34,7 @@ from ejax import record
 # max-reward bands: [lo, hi) except success (max reward 1, i.e. the env's success test held)
 BANDS = (("never_scored", 0.0, 0.1), ("partial", 0.1, 0.9), ("close", 0.9, 1.0))
 RESULT_COLUMNS = ("max_reward", "success", "final_coverage", "length")
+NUM_LISTED = 20  # diagnosis.json lists at least this many of the worst episodes, with or without videos
 
 
 def worst(max_reward_N: np.ndarray, n: int) -> np.ndarray:
@@ -133,7 +134,7 @@ def write(out_dir: str | pathlib.Path, env, seeds_N: np.ndarray, init_NxS: np.nd
   features = trace_features(env, trace)
   write_table(out / "episodes.csv", env, seeds_N, init_NxS, {**results, **features})
   plot_starts(out / "starts.png", env, init_NxS, results, caption)
-  pick = worst(results["max_reward"], num_videos)
+  pick = worst(results["max_reward"], max(num_videos, NUM_LISTED))
   summary = {"episodes": int(len(seeds_N)), "bands": bands(results),
              "band_edges": {name: [lo, hi] for name, lo, hi in BANDS},
              "worst": [{"episode": int(i), "seed": int(seeds_N[i]),
@@ -147,7 +148,7 @@ def write(out_dir: str | pathlib.Path, env, seeds_N: np.ndarray, init_NxS: np.nd
   if num_videos and trace and render is not None:
     (out / "worst").mkdir(exist_ok=True)
     fps = round(float(getattr(env, "control_hz", 10.0)))
-    for rank, i in enumerate(pick):
+    for rank, i in enumerate(pick[:num_videos]):
       path = out / "worst" / f"rank{rank:02d}_episode{int(i):04d}.mp4"
       try:
         record.write_mp4(record.episode_frames(trace, int(i), render), path, fps)

@@ -34,7 +34,8 @@ def test_write_table_map_and_summary_without_videos(tmp_path):
   np.testing.assert_allclose([float(r["block_y"]) for r in rows], init[:, 3], rtol=1e-5)
   assert [float(r["max_reward"]) for r in rows] == pytest.approx(RESULTS["max_reward"])
   assert summary == json.loads((tmp_path / "diagnosis.json").read_text())
-  assert [w["episode"] for w in summary["worst"]] == [4, 0] and summary["videos"] == []  # no trace, no video
+  # the worst are listed whether or not there are videos (here all 6, fewer than NUM_LISTED)
+  assert [w["episode"] for w in summary["worst"]] == [4, 0, 2, 3, 1, 5] and summary["videos"] == []
   img = cv2.imread(str(tmp_path / "starts.png"))
   assert img is not None and img.shape[1] > img.shape[0]  # histogram and map side by side
 

@@ -121,7 +121,8 @@ def test_evaluate_cli_sweeps_checkpoints_and_noise_scales_in_one_graph(trained, 
   assert mr.mean() == pytest.approx(short[0]["max_reward"]["mean"], abs=1e-5)
   summary = json.loads((diag / "diagnosis.json").read_text())
   assert sum(summary["bands"].values()) == 8
-  assert [w["episode"] for w in summary["worst"]] == list(np.argsort(mr, kind="stable")[:2])
+  assert [w["episode"] for w in summary["worst"]] == list(np.argsort(mr, kind="stable"))  # all 8 listed
+  assert len(summary["videos"]) == 2
   assert cv2.imread(str(diag / "starts.png")) is not None
   for w, name in zip(summary["worst"], summary["videos"]):
     frames = int(cv2.VideoCapture(str(diag / name)).get(cv2.CAP_PROP_FRAME_COUNT))

@@ -10,3 +10,8 @@ export PUSHT_HDF5="--set data.format=robomimic_hdf5 --set data.path=.devdata/pus
 export PUSHT_IMAGE_HDF5="$PUSHT_HDF5 --set data.image_key=img"
 # the same demonstrations without frames (.devlow/, for calls that also carry gym-pusht's wheels)
 export PUSHT_LOWDIM_HDF5="--set data.format=robomimic_hdf5 --set data.path=.devlow/pusht_lowdim.hdf5 --set data.action_key=actions"
+# what every device call does first: the host's commit (passed as $1 of the sourcing script; the tree travels
+# without .git), a clock for its log, the card
+export EJAX_COMMIT=${1:-${EJAX_COMMIT:-unknown}}
+T0=$(date +%s); el() { echo "[t=$(( $(date +%s) - T0 ))s] $*"; }
+nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader

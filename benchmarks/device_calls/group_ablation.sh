@@ -19,8 +19,6 @@
 # or [".whl", ".devdata"]: the same arrays with frames):
 #   timeout 585 bash benchmarks/device_calls/group_ablation.sh COMMIT 2>&1 | tee $OUT/log; bash benchmarks/device_calls/pack.sh NAME
 source benchmarks/device_env.sh || exit 1
-export EJAX_COMMIT=$1
-nvidia-smi --query-gpu=name --format=csv,noheader
 DATA=$PUSHT_HDF5; [ -f .devlow/pusht_lowdim.hdf5 ] && DATA=$PUSHT_LOWDIM_HDF5
 B="$DATA --set model.compute_dtype=bfloat16 --set train.num_epochs=${EPOCHS:-300}"
 python benchmarks/group_sweep.py --out runs/groups --seeds 0 1 --episodes ${EPISODES:-1000} \

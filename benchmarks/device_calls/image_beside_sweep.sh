@@ -3,9 +3,7 @@
 #   bash benchmarks/device_calls/image_beside_sweep.sh COMMIT 2>&1 | tee $OUT/log; bash benchmarks/device_calls/pack.sh NAME
 # Results land in runs/ (JSON per benchmark, one directory per training run); pack.sh tars them for $OUT.
 source benchmarks/device_env.sh || exit 1
-export EJAX_COMMIT=$1 XLA_PYTHON_CLIENT_MEM_FRACTION=0.45
-T0=$(date +%s); el() { echo "[t=$(( $(date +%s) - T0 ))s] $*"; }
-nvidia-smi --query-gpu=name --format=csv,noheader
+export XLA_PYTHON_CLIENT_MEM_FRACTION=0.45
 # steps/s of the image step from runs/A/train_throughput_image.json if an earlier call on this warm machine
 # measured it (benchmarks/train_throughput.py --exp pusht_image ...), else 20; ~0.6 of it beside the sweep
 SPS=$(python -c "import json;print(json.load(open('runs/A/train_throughput_image.json'))['rows'][0]['steps_per_s'])" 2>/dev/null || echo 20)

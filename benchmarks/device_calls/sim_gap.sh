@@ -5,9 +5,6 @@
 # (carry [".whlmin", ".peerwhl", ".devlow"]: the full .whl and the framed .devdata do not fit beside gym-pusht):
 #   timeout 585 bash benchmarks/device_calls/sim_gap.sh COMMIT 2>&1 | tee $OUT/log; bash benchmarks/device_calls/pack.sh NAME
 source benchmarks/device_env.sh || exit 1
-export EJAX_COMMIT=$1
-nvidia-smi --query-gpu=name --format=csv,noheader
-T0=$(date +%s); el() { echo "[t=$(( $(date +%s) - T0 ))s] $*"; }
 el train
 python -m ejax.train --exp pusht $PUSHT_LOWDIM_HDF5 --set model.compute_dtype=bfloat16 --set train.num_epochs=${EPOCHS:-300} \
   --set eval.every_steps=0 --set eval.final_episodes=1000 --set eval.record_episodes=0 --set train.time_limit_s=240 \

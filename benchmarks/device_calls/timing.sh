@@ -3,10 +3,7 @@
 #   bash benchmarks/device_calls/timing.sh COMMIT 2>&1 | tee $OUT/log; bash benchmarks/device_calls/pack.sh NAME
 # Results land in runs/ (JSON per benchmark, one directory per training run); pack.sh tars them for $OUT.
 source benchmarks/device_env.sh || exit 1
-export EJAX_COMMIT=$1
-nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv
 R=runs/A; mkdir -p $R
-T0=$(date +%s); el() { echo "[t=$(( $(date +%s) - T0 ))s] $*"; }
 el env; python benchmarks/env_throughput.py --out $R/env_throughput.json
 el latency; python benchmarks/latency.py --heads energy mse diffusion --calls 1000 --profile $R/prof_latency --out $R/latency.json
 el eval; python benchmarks/eval_throughput.py --repeats 2 --out $R/eval_throughput.json

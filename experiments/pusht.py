@@ -1,7 +1,8 @@
 """PushT from low-dimensional state (9 keypoints + agent position, 20 numbers), Energy Policy.
 
 Data: Diffusion Policy's 206 human demonstrations, 90 episodes for training, drawn as DP does (2% held
-out for validation, then a random 90 of the rest, seed 42).
+out for validation, then a random 90 of the rest, seed 42), and the mirror image of each of the 90
+(``data.augment="pusht_mirror"``; ``--set data.augment=`` trains on DP's 90 alone).
 
     python -m ejax.data.download pusht      # DP's pusht.zip into ~/.cache/ejax/data, if not beside the repo
 
@@ -46,6 +47,9 @@ def get_config(variant: str = "default") -> ml_collections.ConfigDict:
   cfg.data.max_train_episodes = 90
   cfg.data.val_ratio = 0.02
   cfg.data.split_seed = 42
+  # each training episode also mirrored across the goal T's axis (envs/pusht/mirror.py): 180 episodes for
+  # DP's 90, +0.089 score at 3,000 steps (0.675 -> 0.764, H200, benchmarks/RESULTS.md); "" for DP's data alone
+  cfg.data.augment = "pusht_mirror"
   cfg.train.num_epochs = 600
   cfg.train.steps_per_call = 10
   cfg.eval.enabled = True

@@ -172,5 +172,7 @@ def test_a_checkpoint_served_for_a_control_loop(trained):
   chunk, actor = actor.act(np.asarray(obs_1x2xO))  # from host memory, as a robot's loop hands it over
   want = pol.sample_chunk(params, obs_1x2xO, jax.random.split(jax.random.key(5))[1])[0]
   np.testing.assert_allclose(chunk, want, atol=2e-3)
-  assert chunk.shape == (1, pol.horizon, 2) and np.all((-50 < chunk) & (chunk < 562))  # px, the workspace
+  # env units (px), not the normalised [-1, 1]: the smoke policy's chunk spans tens of px (an untrained head
+  # may step past the 512 px workspace)
+  assert chunk.shape == (1, pol.horizon, 2) and np.ptp(chunk) > 20 and np.all(np.abs(chunk - 256) < 768)
   assert pol.executed(chunk).shape == (1, pol.n_action_steps, 2)

@@ -28,7 +28,8 @@ def trained(pusht_zarr, tmp_path_factory):
 
 
 def test_batches_hold_the_recorded_frames_of_their_windows(pusht_zarr):
-  cfg = smoke(pusht_zarr)
+  cfg = smoke(pusht_zarr, "data.augment=")  # DP's episodes alone: window steps index their recorded frames
+  # (the mirrored copies' frames: tests/test_data_images.py)
   train_data, _, _, info = datasets.build(cfg.data, cfg.seed)
   assert info["image_shape"] == [96, 96, 3]
   idx_B = jnp.array([0, 7, train_data.num_windows - 1])

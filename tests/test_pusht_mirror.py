@@ -104,6 +104,8 @@ def test_pusht_pipeline_trains_on_twice_the_episodes(pusht_zarr):
   from ejax import config
   cfg = config.load("pusht")
   cfg.data.path = str(pusht_zarr)
+  assert cfg.data.augment == "pusht_mirror"  # the default since it measured +0.089 (benchmarks/RESULTS.md)
+  cfg.data.augment = ""
   train, val, stats, info = lowdim.build(cfg.data)
   cfg.data.augment = "pusht_mirror"
   train_m, val_m, stats_m, info_m = lowdim.build(cfg.data)

@@ -5,9 +5,14 @@ Two questions, each a table of episodes, score and the never-scored fraction (ma
 - the block's distance to the nearest side of the 512 px scene (a start near the edge needs the agent to get
   round the block to push it inwards);
 - the block's distance to the nearest start of a demonstration trained on (the pusht experiment's split:
-  Diffusion Policy's 90 training episodes), in quartiles: is a failure a start the data does not cover?
+  Diffusion Policy's 90 training episodes, and their mirror images where the run trained with
+  ``data.augment=pusht_mirror``, the default since 2026-12-16), in quartiles: is a failure a start the data
+  does not cover?
 
-    python benchmarks/failure_starts.py --episodes DIR/episodes.csv [--zarr PATH] [--out JSON]
+    python benchmarks/failure_starts.py --episodes DIR/episodes.csv [--augment ""] [--zarr PATH] [--out JSON]
+
+``--augment`` is the evaluated run's ``data.augment`` (default: the pusht experiment's); a run trained on DP's
+90 alone (before 2026-12-16, or ``--set data.augment=``) is analysed with ``--augment ""``.
 """
 
 from __future__ import annotations
@@ -20,7 +25,9 @@ import sys
 import numpy as np
 
 from ejax import config, report
+from ejax.data import augment as augment_lib
 from ejax.data import split as split_lib
+from envs.pusht import mirror
 
 SCENE = 512.0
 NEVER_SCORED = 0.1  # ejax.diagnose's band edge
@@ -40,13 +47,17 @@ def read_episodes(path: str | pathlib.Path) -> dict[str, np.ndarray]:
 
 
 def training_starts(zarr_path: str, cfg) -> np.ndarray:
-  """(E_train, 2) block xy at the first step of each demonstration the experiment trains on."""
+  """(E_train, 2) block xy at the first step of each demonstration the experiment trains on: DP's training
+  episodes, followed by their mirror images when ``cfg.data.augment`` names pusht_mirror."""
   import zarr
   root = zarr.open_group(zarr_path, mode="r")
   ends = np.asarray(root["meta/episode_ends"])
   starts = np.concatenate([[0], ends[:-1]])
   masks = split_lib.split(len(ends), cfg.data.val_ratio, cfg.data.max_train_episodes, cfg.data.split_seed)
-  return np.asarray(root["data/state"])[starts[masks.train], 2:4].astype(np.float64)
+  xy_Ex2 = np.asarray(root["data/state"])[starts[masks.train], 2:4].astype(np.float64)
+  if "pusht_mirror" in augment_lib.names(cfg.data.augment):
+    xy_Ex2 = np.concatenate([xy_Ex2, mirror.mirror_xy(xy_Ex2)])
+  return xy_Ex2
 
 
 def rows_by_group(name: str, group_N: np.ndarray, labels, max_reward: np.ndarray) -> list[dict]:
@@ -80,9 +91,13 @@ def main(argv=None) -> int:
   p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
   p.add_argument("--episodes", required=True, help="ejax.evaluate --diagnose's episodes.csv")
   p.add_argument("--zarr", default=None, help="PushT replay buffer (default: the pusht experiment's)")
+  p.add_argument("--augment", default=None,
+                 help="the evaluated run's data.augment (default: the pusht experiment's); \"\" for none")
   p.add_argument("--out", default=None, help="write the rows as JSON here")
   args = p.parse_args(argv)
   cfg = config.load("pusht")
+  if args.augment is not None:
+    cfg.data.augment = args.augment
   try:
     episodes = read_episodes(args.episodes)
   except (OSError, ValueError) as e:
@@ -99,7 +114,7 @@ def main(argv=None) -> int:
     print(f"  {r['bin']:50s} {r['episodes']:8d} {r['score']:6.3f} {r['never_scored']:12.3f}")
   argv = sys.argv[1:] if argv is None else argv
   report.write_benchmark(args.out, rows, "benchmarks/failure_starts.py", argv,
-                         episodes_csv=str(args.episodes))
+                         episodes_csv=str(args.episodes), augment=cfg.data.augment)
   return 0
 
 

@@ -218,8 +218,13 @@ def test_chunk_coherence_rows(tmp_path):
 
 def test_failure_starts_bins_episodes_by_where_the_block_starts(tmp_path, pusht_zarr, capsys):
   fs = script("failure_starts")
-  train_xy = fs.training_starts(str(pusht_zarr), config.load("pusht"))
+  from envs.pusht import mirror
+  cfg = config.load("pusht")
+  both_xy = fs.training_starts(str(pusht_zarr), cfg)  # the default trains on the mirror images too
+  cfg.data.augment = ""
+  train_xy = fs.training_starts(str(pusht_zarr), cfg)
   assert train_xy.shape == (90, 2)  # DP's 90 training episodes
+  np.testing.assert_allclose(both_xy, np.concatenate([train_xy, mirror.mirror_xy(train_xy)]))
   central = train_xy[np.minimum.reduce([*train_xy.T, *(512 - train_xy).T]) >= 200][0]
   # by hand: side distances 110, >= 200 (on a training start: distance 0, the lowest quartile), 140
   xy = np.array([[256.0, 110.0], central, [300.0, 140.0]])
@@ -229,7 +234,8 @@ def test_failure_starts_bins_episodes_by_where_the_block_starts(tmp_path, pusht_
     for i, ((x, y), r) in enumerate(zip(xy, [0.0, 1.0, 0.5])):
       f.write(f"{i},{100000 + i},{x},{y},{r}\n")
   out = tmp_path / "fs.json"
-  assert fs.main(["--episodes", str(csv_path), "--zarr", str(pusht_zarr), "--out", str(out)]) == 0
+  assert fs.main(["--episodes", str(csv_path), "--zarr", str(pusht_zarr), "--augment", "",
+                  "--out", str(out)]) == 0
   rows = json.loads(out.read_text())["rows"]
   side = {r["bin"]: (r["episodes"], r["score"], r["never_scored"]) for r in rows if "side (px)" in r["by"]}
   assert side == {"< 125": (1, 0.0, 1.0), "125-150": (1, 0.5, 0.0), ">= 200": (1, 1.0, 0.0)}

@@ -246,13 +246,17 @@ def format_table(rows: Sequence[dict], metric: str = "success", label: str = "gr
 # What the notebooks run: EJAX_NOTEBOOK_SIZE=smoke (default: the experiments' smoke variants, seconds on
 # a CPU, what the tests execute) or full (the paper's settings; a GPU job). EJAX_NOTEBOOK_PUSHT_SET adds
 # overrides to every PushT config ("a=b c=d"; "--set" tokens are ignored, so $PUSHT_HDF5 of
-# benchmarks/device_env.sh can be passed as is); EJAX_NOTEBOOK_EPOCHS sets the PushT epochs at full size.
+# benchmarks/device_env.sh can be passed as is); EJAX_NOTEBOOK_STEPS sets the PushT training steps at full
+# size (steps, not epochs: a group costs the same whatever the data, which the mirror images doubled).
 SIZES = {
     "smoke": {"variant": "smoke", "seeds": (0, 1), "episodes": 4, "overrides": ()},
     "full": {"variant": "default", "seeds": (0, 1, 2), "episodes": 500,
              "overrides": ("model.compute_dtype=bfloat16", "eval.record_episodes=0")},
 }
-FULL_EPOCHS = 300  # the PushT score peaks at epochs 200-400 (benchmarks/RESULTS.md, issue 5)
+# PushT at 3,000 steps: 0.675 on DP's 90 demonstrations, 0.764 with their mirror images (the default), and
+# 20,000 steps add little (0.696 vs 0.669 on DP's 90; benchmarks/RESULTS.md, issue 5). 2,000 keeps a notebook
+# of 12 vmapped models inside one 10-minute GPU call.
+FULL_STEPS = 2000
 
 
 def notebook_settings(environ: Mapping[str, str] | None = None) -> dict:
@@ -262,7 +266,7 @@ def notebook_settings(environ: Mapping[str, str] | None = None) -> dict:
     raise ValueError(f"EJAX_NOTEBOOK_SIZE={size!r}; valid: {', '.join(SIZES)}")
   pusht = [t for t in shlex.split(environ.get("EJAX_NOTEBOOK_PUSHT_SET", "")) if t != "--set"]
   if size == "full":
-    pusht = [f"train.num_epochs={int(environ.get('EJAX_NOTEBOOK_EPOCHS', FULL_EPOCHS))}"] + pusht
+    pusht = [f"train.num_steps={int(environ.get('EJAX_NOTEBOOK_STEPS', FULL_STEPS))}"] + pusht
   return dict(SIZES[size], size=size, pusht_overrides=tuple(pusht))
 
 

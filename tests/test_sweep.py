@@ -189,14 +189,14 @@ def test_table_averages_each_variant_over_its_seeds():
 def test_notebook_settings_from_the_environment():
   smoke = sweep.notebook_settings({})
   assert smoke["size"] == "smoke" and smoke["variant"] == "smoke" and smoke["pusht_overrides"] == ()
-  full = sweep.notebook_settings({"EJAX_NOTEBOOK_SIZE": "full", "EJAX_NOTEBOOK_EPOCHS": "50",
+  full = sweep.notebook_settings({"EJAX_NOTEBOOK_SIZE": "full", "EJAX_NOTEBOOK_STEPS": "50",
                                   "EJAX_NOTEBOOK_PUSHT_SET": "--set data.format=robomimic_hdf5 --set "
                                                              "data.action_key=actions"})
   assert len(full["seeds"]) >= 3 and full["episodes"] >= 500
-  assert full["pusht_overrides"] == ("train.num_epochs=50", "data.format=robomimic_hdf5",
+  assert full["pusht_overrides"] == ("train.num_steps=50", "data.format=robomimic_hdf5",
                                      "data.action_key=actions")
   cfg = sweep.load_config("pusht", full)
-  assert (cfg.train.num_epochs, cfg.data.format) == (50, "robomimic_hdf5")
+  assert (cfg.train.num_steps, cfg.data.format) == (50, "robomimic_hdf5")
   assert cfg.model.compute_dtype == "bfloat16"
   assert sweep.load_config("bimodal", full).data.format == "synthetic_bimodal"  # PushT overrides only
   with pytest.raises(ValueError, match="smoke, full"):

@@ -100,6 +100,12 @@ def _rows(summary: dict):
   if summary.get("protocol_score") is not None:
     best_k = summary.get("best_k", 3)
     yield f"best-{best_k} average score (periodic evals)", f"{summary['protocol_score']:.3f}"
+  data = summary.get("data") or {}
+  if "num_train_episodes" in data:  # what was trained on: DP's split, and the augmentation's copies
+    n, aug = data["num_train_episodes"], data.get("augment", "")
+    yield "training episodes", (f"{n} + {aug} copies = {data['num_train_episodes_augmented']}" if aug else n)
+    if "num_train_windows" in data:
+      yield "training windows", data["num_train_windows"]
   for key in ("train_steps", "epochs", "batch_size", "params", "train_seconds", "train_steps_per_s",
               "eval_seconds", "eval_compile_seconds"):
     if key in summary:

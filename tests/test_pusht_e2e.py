@@ -49,7 +49,9 @@ def test_trained_policy_beats_random_actions(trained):
 def test_run_directory_holds_report_plot_videos_and_mcap(trained):
   _, _, _, workdir = trained
   report = json.loads((workdir / "report.json").read_text())
-  assert "final score" in (workdir / "report.md").read_text()
+  md = (workdir / "report.md").read_text()
+  assert "final score" in md
+  assert "| training episodes | 20 + pusht_mirror copies = 40 |" in md  # the fixture's 20, mirrored (default)
   assert cv2.imread(str(workdir / "learning_curve.png")) is not None
   for k in range(2):
     video = cv2.VideoCapture(str(workdir / "videos" / f"episode_{k}.mp4"))

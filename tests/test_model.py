@@ -92,6 +92,12 @@ def test_attention_masks():
   assert full.all()
   np.testing.assert_array_equal(causal, np.tril(np.ones((5, 5), bool)))
   assert not prefix[:2, 2:].any() and prefix[2:].all() and prefix[:2, :2].all()
+  dpt = transformer.attention_mask("dpt", 2, 3)  # by hand: obs see obs; action t sees all obs, actions <= t
+  np.testing.assert_array_equal(dpt.astype(int), [[1, 1, 0, 0, 0],
+                                                  [1, 1, 0, 0, 0],
+                                                  [1, 1, 1, 0, 0],
+                                                  [1, 1, 1, 1, 0],
+                                                  [1, 1, 1, 1, 1]])
   with pytest.raises(ValueError, match="valid"):
     transformer.attention_mask("sideways", 2, 3)
 

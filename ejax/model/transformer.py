@@ -8,6 +8,10 @@ Pre-LayerNorm blocks (as DP-T and GPT-2). Which token may attend to which is a c
   benchmarks/RESULTS.md): token i sees tokens <= i (observations first, then action tokens in time
   order), as DP-T.
 - ``prefix``: observation tokens see only observation tokens; action tokens see everything (prefix LM).
+- ``dpt``: DP-T's flow of information in one stack: observation tokens see each other (DP-T's encoder over
+  the observations), action token t sees every observation and the action tokens <= t (its causal decoder
+  with cross-attention to the observations). ``causal`` differs only in that the first observation does not
+  see the second.
 
 How the attention is computed at inference is another choice (``attention_impl``), with the same parameters
 (flax's ``MultiHeadDotProductAttention``: query/key/value/out), so any checkpoint runs under any of them:
@@ -25,7 +29,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-ATTENTION_PATTERNS = ("full", "causal", "prefix")
+ATTENTION_PATTERNS = ("full", "causal", "prefix", "dpt")
 ATTENTION_IMPLS = ("flax", "xla", "cudnn")
 
 
@@ -36,8 +40,9 @@ def attention_mask(pattern: str, num_obs_tokens: int, num_act_tokens: int) -> np
     return np.ones((n, n), bool)
   if pattern == "causal":
     return np.tril(np.ones((n, n), bool))
-  if pattern == "prefix":
-    mask = np.ones((n, n), bool)
+  if pattern in ("prefix", "dpt"):
+    mask = np.ones((n, n), bool) if pattern == "prefix" else np.tril(np.ones((n, n), bool))
+    mask[:num_obs_tokens, :num_obs_tokens] = True
     mask[:num_obs_tokens, num_obs_tokens:] = False
     return mask
   raise ValueError(f"unknown attention pattern {pattern!r}; valid: {ATTENTION_PATTERNS}")
@@ -63,7 +68,8 @@ def attention_fn(impl: str, pattern: str, dtype=jnp.float32):
       return nn.dot_product_attention(query, key, value, mask=mask, dropout_rng=dropout_rng,
                                       dropout_rate=dropout_rate, broadcast_dropout=broadcast_dropout,
                                       deterministic=False, dtype=dtype, precision=precision)
-    return jax.nn.dot_product_attention(query, key, value, mask=mask if pattern == "prefix" else None,
+    masked = pattern in ("prefix", "dpt")  # causal is a flag of the fused kernel, full needs no mask
+    return jax.nn.dot_product_attention(query, key, value, mask=mask if masked else None,
                                         is_causal=pattern == "causal", implementation=impl)
   return fn
 

@@ -68,8 +68,9 @@ def attention_fn(impl: str, pattern: str, dtype=jnp.float32):
       return nn.dot_product_attention(query, key, value, mask=mask, dropout_rng=dropout_rng,
                                       dropout_rate=dropout_rate, broadcast_dropout=broadcast_dropout,
                                       deterministic=False, dtype=dtype, precision=precision)
-    masked = pattern in ("prefix", "dpt")  # causal is a flag of the fused kernel, full needs no mask
-    return jax.nn.dot_product_attention(query, key, value, mask=mask if masked else None,
+    # causal is a flag of the fused kernel and full needs no mask; every other pattern passes its mask
+    mask = None if pattern in ("full", "causal") else mask
+    return jax.nn.dot_product_attention(query, key, value, mask=mask,
                                         is_causal=pattern == "causal", implementation=impl)
   return fn
 

@@ -107,6 +107,33 @@ def make_rollout(env, act_fn: ActFn, obs_fn: Callable, obs_horizon: int, n_actio
   return rollout
 
 
+def in_chunks(rollout: Callable, chunk: int | None) -> Callable:
+  """``rollout`` over at most ``chunk`` episodes at a time, still one graph: ``lax.map`` over chunks of the
+  episode axis (the count padded with copies of the last initial state, whose results are dropped), chunk
+  c drawing from ``fold_in(key, c)``; the trace is the first chunk's (``record`` <= ``chunk``). With no
+  chunk, or no more episodes than one, ``rollout`` itself: the same draws as before.
+
+  For envs that set ``episode_chunk`` (the arm tasks on CPU: XLA's CPU runtime stops making progress, all
+  threads idle, on a Lift step vmapped over 750 or more episodes; 500 finish)."""
+  def chunked(params, init_states_NxD, key):
+    n = init_states_NxD.shape[0]
+    if not chunk or n <= chunk:
+      return rollout(params, init_states_NxD, key)
+    num = -(-n // chunk)
+    pad = jnp.repeat(init_states_NxD[-1:], num * chunk - n, axis=0)
+    init_CxMxD = jnp.concatenate([init_states_NxD, pad]).reshape(num, chunk, -1)
+
+    def one(args):
+      c, init_MxD = args
+      return rollout(params, init_MxD, jax.random.fold_in(key, c))
+
+    results, trace = jax.lax.map(one, (jnp.arange(num), init_CxMxD))
+    results = jax.tree.map(lambda x: x.reshape((num * chunk,) + x.shape[2:])[:n], results)
+    return results, jax.tree.map(lambda x: x[0], trace)
+
+  return chunked
+
+
 def confidence_interval(x: np.ndarray, z: float = 1.96) -> tuple[float, float]:
   """95% interval of the mean: Wilson's for 0/1 outcomes, the normal approximation otherwise, clipped to
   [0, 1] when every value lies there (a score or a coverage cannot average below 0)."""
@@ -169,6 +196,7 @@ def evaluate_params(pol: policy_lib.Policy, env, params_stack, num_episodes: int
   variants = {"params": params_stack, "noise_scale": noise_scale_K}
   rollout = make_rollout(env, variant_act_fn(pol), pol.obs_vector, pol.obs_horizon, pol.n_action_steps,
                          max_steps, record)
+  rollout = in_chunks(rollout, getattr(env, "episode_chunk", None))
   mesh = mesh or sharding.make_mesh()
   sweep = jax.jit(jax.vmap(rollout, in_axes=(0, None, None)), out_shardings=sharding.replicated(mesh),
                   compiler_options=getattr(env, "compiler_options", None))

@@ -30,6 +30,9 @@ CONTROL_DT = 0.05  # 20 Hz
 GRIPPER_TRAVEL_S = 0.4  # robosuite: 0.01 of the [-1, 1] command per 2 ms step
 
 
+EPISODE_CHUNK_CPU = 250
+
+
 def compiler_options() -> dict:
   """XLA options to jit these envs with (jax.jit(..., compiler_options=env.compiler_options)).
 
@@ -71,6 +74,13 @@ class ArmTask:
   @property
   def compiler_options(self) -> dict:
     return compiler_options()
+
+  @property
+  def episode_chunk(self) -> int | None:
+    """On CPU, evaluations run EPISODE_CHUNK_CPU episodes at a time (``ejax.evaluate.in_chunks``): a step
+    vmapped over 750 or more Lift episodes, jitted with ``compiler_options``, never finishes there (XLA's
+    CPU runtime waits with every thread idle; 500 finish, Can and Square too). Elsewhere None: one vmap."""
+    return EPISODE_CHUNK_CPU if jax.default_backend() == "cpu" else None
 
   def load_mj_model(self, solver_iterations: int = 6, ls_iterations: int = 6) -> mujoco.MjModel:
     xml = panda.scene_xml(self.NAME, self.objects_xml(), self.pairs_xml(), CONTROL_DT / self.n_substeps,

@@ -7,6 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ejax import evaluate
+from ejax.data import generate
 
 
 def toy_rollout(params, init_NxD, key):
@@ -45,3 +46,9 @@ def test_arm_tasks_chunk_their_cpu_evaluations():
   env = registry.make("lift", max_steps=8)
   assert jax.default_backend() != "cpu" or env.episode_chunk == task.EPISODE_CHUNK_CPU
   assert getattr(registry.make("pusht", max_steps=8), "episode_chunk", None) is None
+
+
+def test_generator_batches_fit_the_env_s_chunk():
+  assert generate.batch_size(258, None) == 258 and generate.batch_size(258, 300) == 258
+  assert generate.batch_size(258, 250) == 129  # two equal batches, not 250 + a padded 8
+  assert generate.batch_size(1000, 250) == 250 and generate.batch_size(1300, 250) == 217  # 6 x 217 >= 1300

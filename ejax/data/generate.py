@@ -93,19 +93,29 @@ def env_args(task: str, env) -> dict:
   }
 
 
+def batch_size(attempts: int, cap: int | None) -> int:
+  """Episodes per batch: all at once when they fit ``cap`` (None: no cap), else the fewest equal batches
+  that do (258 under 250: two of 129; the last batch's extra episodes are dropped)."""
+  if not cap or attempts <= cap:
+    return attempts
+  return -(-attempts // -(-attempts // cap))
+
+
 def generate(task: str, num: int, attempts: int, seed: int = 0, max_steps: int = 400, chunk: int = 0,
              progress: bool = False):
   """-> (Dataset of the first `num` successful demos, None if none succeeded; env; summary dict).
 
   chunk > 0 runs the attempts as batches of `chunk` episodes through one compiled graph (batch c draws
-  from fold_in(key(seed), c)): the same work in less memory, with progress between batches."""
+  from fold_in(key(seed), c)): the same work in less memory, with progress between batches. chunk = 0
+  runs them all at once, unless that is more than the env's `episode_chunk` (the arm tasks on CPU, where
+  XLA never finishes a vmap over 750 or more of their episodes): then as few equal batches as fit it."""
   from envs import registry
   from envs.robomimic import experts
   init_fn, act_fn = experts.make(task)
   env = registry.make(task, max_steps=max_steps)
   rollout = jax.jit(make_expert_rollout(env, init_fn, act_fn, max_steps), static_argnums=1,
                     compiler_options=getattr(env, "compiler_options", None))
-  chunk = chunk or attempts
+  chunk = chunk or batch_size(attempts, getattr(env, "episode_chunk", None))
   t0 = time.perf_counter()
   parts = []
   for c in range(-(-attempts // chunk)):
@@ -152,7 +162,9 @@ def parse_args(argv):
   p.add_argument("--attempts", type=int, default=0, help="expert episodes run (default: 1.25 num + 8)")
   p.add_argument("--max-steps", type=int, default=400)
   p.add_argument("--seed", type=int, default=0)
-  p.add_argument("--chunk", type=int, default=0, help="episodes per compiled batch (default: all at once)")
+  p.add_argument("--chunk", type=int, default=0,
+                 help="episodes per compiled batch (default: all at once; on CPU, batches of at most the "
+                      "env's episode_chunk)")
   p.add_argument("--summary", default=None, help="also write the summary JSON here")
   return p.parse_args(argv)
 

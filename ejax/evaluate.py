@@ -107,11 +107,13 @@ def make_rollout(env, act_fn: ActFn, obs_fn: Callable, obs_horizon: int, n_actio
   return rollout
 
 
-def in_chunks(rollout: Callable, chunk: int | None) -> Callable:
-  """``rollout`` over at most ``chunk`` episodes at a time, still one graph: ``lax.map`` over chunks of the
-  episode axis (the count padded with copies of the last initial state, whose results are dropped), chunk
-  c drawing from ``fold_in(key, c)``; the trace is the first chunk's (``record`` <= ``chunk``). With no
-  chunk, or no more episodes than one, ``rollout`` itself: the same draws as before.
+def in_chunks(rollout: Callable, chunk: int | None, record: int = 0) -> Callable:
+  """``rollout`` (``make_rollout``'s, built with ``record``) over at most ``chunk`` episodes at a time,
+  still one graph: ``lax.map`` over chunks of the episode axis (the count padded with copies of the last
+  initial state, whose results are dropped), chunk c drawing from ``fold_in(key, c)``. The trace holds the
+  first ``record`` episodes, as unchunked: the first chunk's, or every chunk's joined when ``record`` is
+  more than a chunk (``--diagnose`` records them all). With no chunk, or no more episodes than one,
+  ``rollout`` itself: the same draws as before.
 
   For envs that set ``episode_chunk`` (the arm tasks on CPU: XLA's CPU runtime stops making progress, all
   threads idle, on a Lift step vmapped over 750 or more episodes; 500 finish)."""
@@ -129,7 +131,16 @@ def in_chunks(rollout: Callable, chunk: int | None) -> Callable:
 
     results, trace = jax.lax.map(one, (jnp.arange(num), init_CxMxD))
     results = jax.tree.map(lambda x: x.reshape((num * chunk,) + x.shape[2:])[:n], results)
-    return results, jax.tree.map(lambda x: x[0], trace)
+    if record <= chunk:
+      return results, jax.tree.map(lambda x: x[0], trace)
+
+    def join(path, x):  # (chunks, [T,] chunk, ...) -> ([T,] record, ...): episodes on axis 0 of initial_state
+      axis = 0 if path[0].key == "initial_state" else 1
+      x = jnp.moveaxis(x, 0, axis)
+      x = x.reshape(x.shape[:axis] + (num * chunk,) + x.shape[axis + 2:])
+      return jax.lax.slice_in_dim(x, 0, min(record, n), axis=axis)
+
+    return results, jax.tree_util.tree_map_with_path(join, trace)
 
   return chunked
 
@@ -196,7 +207,7 @@ def evaluate_params(pol: policy_lib.Policy, env, params_stack, num_episodes: int
   variants = {"params": params_stack, "noise_scale": noise_scale_K}
   rollout = make_rollout(env, variant_act_fn(pol), pol.obs_vector, pol.obs_horizon, pol.n_action_steps,
                          max_steps, record)
-  rollout = in_chunks(rollout, getattr(env, "episode_chunk", None))
+  rollout = in_chunks(rollout, getattr(env, "episode_chunk", None), record)
   mesh = mesh or sharding.make_mesh()
   sweep = jax.jit(jax.vmap(rollout, in_axes=(0, None, None)), out_shardings=sharding.replicated(mesh),
                   compiler_options=getattr(env, "compiler_options", None))

@@ -44,7 +44,7 @@ class RunEvaluator:
       fn = evaluate.in_chunks(
         evaluate.make_rollout(self.env, evaluate.policy_act_fn(self.policy), self.policy.obs_vector,
                               self.policy.obs_horizon, self.policy.n_action_steps, self.cfg.eval.max_steps,
-                              record), getattr(self.env, "episode_chunk", None))
+                              record), getattr(self.env, "episode_chunk", None), record)
       t0 = time.perf_counter()
       jitted = jax.jit(fn, out_shardings=sharding.replicated(self.mesh),
                        compiler_options=getattr(self.env, "compiler_options", None))

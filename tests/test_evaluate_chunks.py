@@ -1,6 +1,8 @@
 """``evaluate.in_chunks``: a rollout over at most ``chunk`` episodes at a time, in one graph, with the
 episodes, keys and trace it is documented to give (the arm tasks' CPU evaluations run this way)."""
 
+import functools
+
 import chex
 import jax
 import jax.numpy as jnp
@@ -10,12 +12,13 @@ from ejax import evaluate
 from ejax.data import generate
 
 
-def toy_rollout(params, init_NxD, key):
-  """Per-episode results that show which initial state and which key each episode got."""
+def toy_rollout(params, init_NxD, key, record=2):
+  """Per-episode results that show which initial state and which key each episode got; a trace of the
+  first ``record`` episodes shaped like make_rollout's (initial_state (R, D), others (T, R))."""
   n = init_NxD.shape[0]
   results = {"first": init_NxD[:, 0] * params, "noise": jax.random.uniform(key, (n,)),
              "length": jnp.full((n,), n)}
-  return results, {"initial_state": init_NxD[:2], "reward": jnp.stack([init_NxD[:2, 1]] * 3)}
+  return results, {"initial_state": init_NxD[:record], "reward": jnp.stack([init_NxD[:record, 1]] * 3)}
 
 
 def test_chunks_cover_every_episode_once_with_a_key_per_chunk():
@@ -30,6 +33,16 @@ def test_chunks_cover_every_episode_once_with_a_key_per_chunk():
   np.testing.assert_array_equal(trace["initial_state"], init_7x2[:2])  # the first chunk's recorded ones
   assert trace["reward"].shape == (3, 2)
   fn(2.0, init_7x2 + 1.0, key)  # same shapes: no retrace
+
+
+def test_a_trace_longer_than_a_chunk_joins_the_chunks_in_episode_order():
+  init_7x2 = jnp.arange(14.0).reshape(7, 2)
+  for record in (5, 9):  # --diagnose records every episode
+    rollout = functools.partial(toy_rollout, record=record)
+    _, trace = jax.jit(evaluate.in_chunks(rollout, 3, record))(1.0, init_7x2, jax.random.key(0))
+    want = init_7x2[:record]  # at most the 7 episodes: the padding's copies are dropped
+    np.testing.assert_array_equal(trace["initial_state"], want)
+    np.testing.assert_array_equal(trace["reward"], np.stack([want[:, 1]] * 3))
 
 
 def test_one_chunk_or_none_is_the_rollout_itself():

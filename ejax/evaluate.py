@@ -115,8 +115,8 @@ def in_chunks(rollout: Callable, chunk: int | None, record: int = 0) -> Callable
   more than a chunk (``--diagnose`` records them all). With no chunk, or no more episodes than one,
   ``rollout`` itself: the same draws as before.
 
-  For envs that set ``episode_chunk`` (the arm tasks on CPU: XLA's CPU runtime stops making progress, all
-  threads idle, on a Lift step vmapped over 750 or more episodes; 500 finish)."""
+  For envs that set ``episode_chunk`` (the arm tasks on CPU: ``envs/robomimic/task.py`` says why). Only for
+  act functions that treat episodes alike: ``sweep``'s group act function splits the batch by model."""
   def chunked(params, init_states_NxD, key):
     n = init_states_NxD.shape[0]
     if not chunk or n <= chunk:

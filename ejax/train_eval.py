@@ -41,10 +41,10 @@ class RunEvaluator:
     """The rollout compiled for this episode count (once per run); records its compile time."""
     cache_key = (int(init_Nx5.shape[0]), record)
     if cache_key not in self._compiled:
-      fn = evaluate.in_chunks(
-        evaluate.make_rollout(self.env, evaluate.policy_act_fn(self.policy), self.policy.obs_vector,
-                              self.policy.obs_horizon, self.policy.n_action_steps, self.cfg.eval.max_steps,
-                              record), getattr(self.env, "episode_chunk", None), record)
+      fn = evaluate.make_rollout(self.env, evaluate.policy_act_fn(self.policy), self.policy.obs_vector,
+                                 self.policy.obs_horizon, self.policy.n_action_steps, self.cfg.eval.max_steps,
+                                 record)
+      fn = evaluate.in_chunks(fn, getattr(self.env, "episode_chunk", None), record)
       t0 = time.perf_counter()
       jitted = jax.jit(fn, out_shardings=sharding.replicated(self.mesh),
                        compiler_options=getattr(self.env, "compiler_options", None))

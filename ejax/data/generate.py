@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 
@@ -98,7 +99,8 @@ def batch_size(attempts: int, cap: int | None) -> int:
   that do (258 under 250: two of 129; the last batch's extra episodes are dropped)."""
   if not cap or attempts <= cap:
     return attempts
-  return -(-attempts // -(-attempts // cap))
+  batches = math.ceil(attempts / cap)
+  return math.ceil(attempts / batches)
 
 
 def generate(task: str, num: int, attempts: int, seed: int = 0, max_steps: int = 400, chunk: int = 0,

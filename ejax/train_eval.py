@@ -3,7 +3,8 @@
 One rollout function is compiled per episode count and reused by every evaluation of the run. The
 protocol number is the mean score of the best ``best_k`` periodic evaluations (the paper's "average of
 the best 3 checkpoints"); it is optimistic (selected on the same episodes), so the report also gives
-the final EMA weights' score on ``final_episodes`` fresh-seed episodes, which is the honest figure.
+the final EMA weights' score on ``final_episodes`` episodes from the same test seeds, which is the honest
+figure: those weights were not chosen by any evaluation.
 
 Episodes are split over the devices of the mesh (padded to a multiple of the device count with copies
 of the last initial state, whose results are dropped); results come back replicated, so every process

@@ -7,7 +7,7 @@ is updated after every step. Done episodes are frozen by the env. Per-episode ou
 (Diffusion Policy's score averages these), success (coverage ever > 0.95), final coverage, length,
 non-finite failure.
 
-    python -m ejax.evaluate --ckpt runs/pusht-default [--episodes 1000] [--ckpt RUN2 ...]
+    python -m ejax.evaluate --ckpt runs/pusht-default [--episodes 1000] [--max-steps 300] [--ckpt RUN2 ...]
 
 Several checkpoints of one architecture, and several energy-noise scales (``--noise-scale 0.5 1``), are
 evaluated in one graph: ``vmap`` over stacked (params, noise scale) variants. ``--samples 1 8`` draws K
@@ -247,6 +247,8 @@ def parse_args(argv):
   p.add_argument("--ckpt", action="append", required=True, help="run directory (repeatable: a sweep)")
   p.add_argument("--step", type=int, default=None, help="checkpoint step (default: latest)")
   p.add_argument("--episodes", type=int, default=None, help="episodes (default: the config's eval.num_envs)")
+  p.add_argument("--max-steps", type=int, default=None,
+                 help="env steps per episode (default: the config's eval.max_steps)")
   p.add_argument("--seed-start", type=int, default=100000)
   p.add_argument("--seed", type=int, default=0, help="policy noise seed")
   p.add_argument("--noise-scale", type=float, nargs="+", default=[1.0],
@@ -265,6 +267,8 @@ def parse_args(argv):
   args = p.parse_args(argv)
   if args.videos < 0:
     p.error(f"--videos takes a count >= 0, got {args.videos}")
+  if args.max_steps is not None and args.max_steps < 1:
+    p.error(f"--max-steps takes a positive count, got {args.max_steps}")
   if args.samples and min(args.samples) < 1:
     p.error(f"--samples takes positive counts, got {args.samples}")
   if args.action_steps and min(args.action_steps) < 1:
@@ -307,6 +311,8 @@ def main(argv=None) -> int:
     print(f"error: --action-steps {max(args.action_steps)}: a chunk of {pol.horizon} steps with "
           f"{pol.obs_horizon} observation steps holds at most {longest} actions from now on", file=sys.stderr)
     return 2
+  if args.max_steps:
+    cfg.eval.max_steps = args.max_steps
   env = make_env(cfg)
   episodes = args.episodes or cfg.eval.num_envs
   runs = [(ckpt, rec, scale, params) for ckpt, (_, params, rec) in zip(args.ckpt, loaded)
@@ -329,7 +335,7 @@ def main(argv=None) -> int:
       for (ckpt, rec, scale, _), res in zip(runs, per_variant):
         s = summarize(res)
         rows.append({"ckpt": ckpt, "step": rec["step"], "noise_scale": scale, "inference_samples": k,
-                     "action_steps": ta, **s})
+                     "action_steps": ta, "max_steps": cfg.eval.max_steps, **s})
         ms, ss = s["max_reward"], s["success"]
         print(f"{ckpt:32s} {rec['step']:7d} {scale:5.2f} {k:3d} {ta:3d} {ms['mean']:7.3f} "
               f"[{ms['ci95'][0]:.3f}, {ms['ci95'][1]:.3f}] {ss['mean']:8.3f} "

@@ -145,6 +145,7 @@ def test_evaluate_cli_builds_one_graph_per_samples_and_action_steps(trained, mon
   def fake_evaluate_params(pol, env, params_stack, num_episodes, key, max_steps, seed_start,
                            noise_scale_K=None, record=0):
     graphs.append((pol.inference_samples, pol.n_action_steps, len(noise_scale_K), num_episodes))
+    assert max_steps == env.max_steps == 7  # --max-steps reaches the rollout and the env's truncation
     ones = np.ones(num_episodes, np.float32)
     res = {"max_reward": ones * len(graphs) / 10, "success": ones * 0, "final_coverage": ones * 0,
            "length": ones * max_steps, "nonfinite": ones * 0}
@@ -153,12 +154,16 @@ def test_evaluate_cli_builds_one_graph_per_samples_and_action_steps(trained, mon
   monkeypatch.setattr(evaluate, "evaluate_params", fake_evaluate_params)
   out = tmp_path / "plan.json"
   assert evaluate.main(["--ckpt", str(workdir), "--episodes", "3", "--noise-scale", "0.5", "1",
-                        "--samples", "1", "4", "--action-steps", "4", "8", "--out", str(out)]) == 0
+                        "--samples", "1", "4", "--action-steps", "4", "8", "--max-steps", "7",
+                        "--out", str(out)]) == 0
   assert graphs == [(1, 4, 2, 3), (1, 8, 2, 3), (4, 4, 2, 3), (4, 8, 2, 3)]
   rows = json.loads(out.read_text())["rows"]
   assert [(r["inference_samples"], r["action_steps"], r["noise_scale"]) for r in rows] == [
       (k, ta, s) for k in (1, 4) for ta in (4, 8) for s in (0.5, 1.0)]
   assert [r["max_reward"]["mean"] for r in rows[::2]] == pytest.approx([0.1, 0.2, 0.3, 0.4])  # graph order
+  assert {r["max_steps"] for r in rows} == {7}
+  with pytest.raises(SystemExit):
+    evaluate.main(["--ckpt", str(workdir), "--max-steps", "0"])
 
 
 def test_a_checkpoint_served_for_a_control_loop(trained):

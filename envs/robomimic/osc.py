@@ -88,6 +88,18 @@ def orientation_error(desired_3x3, current_3x3):
   return 0.5 * jnp.sum(jnp.cross(current_3x3.T, desired_3x3.T), axis=0)
 
 
+def task_inertia(lambda_inv_NxN):
+  """The task-space inertia from its inverse J M^-1 J^T, by pseudo-inverse as robosuite's
+  opspace_matrices (np.linalg.pinv): eigenvalues below 10 n eps of the largest are dropped.
+
+  Not a plain inverse: a learned policy can drive the arm into a singular pose (stretched forward, the
+  6x7 Jacobian's smallest singular value 3e-6 to 5e-4 against >= 0.034 in every state of the experts'
+  demonstrations), where float32's inv of the 6x6 matrix (condition number 1e7 to 1e11) is garbage or
+  inf, the torques NaN and the episode lost as non-finite physics. In the demonstrations the condition
+  number stays below 2.6e3, far from the cut (1.4e5 for 6x6), so there this is the inverse."""
+  return jnp.linalg.pinv(lambda_inv_NxN, hermitian=True)
+
+
 def torques(goal_pos_3, goal_mat_3x3, eef_pos_3, eef_mat_3x3, jac_6x7, qpos_7, qvel_7, mass_7x7, bias_7,
             null_qpos_7, kp: float = KP, damping_ratio: float = DAMPING_RATIO):
   """Joint torques of robosuite's OSC.run_controller (uncoupled position / orientation)."""
@@ -97,11 +109,9 @@ def torques(goal_pos_3, goal_mat_3x3, eef_pos_3, eef_mat_3x3, jac_6x7, qpos_7, q
   torque_3 = kp * orientation_error(goal_mat_3x3, eef_mat_3x3) - kd * vel_6[3:]
   mass_inv = jnp.linalg.inv(mass_7x7)
   jp, jr = jac_6x7[:3], jac_6x7[3:]
-  # robosuite takes pinv; away from singular poses (every pose the tasks reach) inv is the same matrix
-  # at a fraction of the cost (no SVD per substep).
-  lambda_pos = jnp.linalg.inv(jp @ mass_inv @ jp.T)
-  lambda_ori = jnp.linalg.inv(jr @ mass_inv @ jr.T)
-  lambda_full = jnp.linalg.inv(jac_6x7 @ mass_inv @ jac_6x7.T)
+  lambda_pos = task_inertia(jp @ mass_inv @ jp.T)
+  lambda_ori = task_inertia(jr @ mass_inv @ jr.T)
+  lambda_full = task_inertia(jac_6x7 @ mass_inv @ jac_6x7.T)
   wrench_6 = jnp.concatenate([lambda_pos @ force_3, lambda_ori @ torque_3])
   tau_7 = jac_6x7.T @ wrench_6 + bias_7
   # Null space: posture torques that do not disturb the end effector (robosuite's nullspace_torques).

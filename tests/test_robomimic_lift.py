@@ -38,13 +38,10 @@ def test_axis_angle_round_trip_and_goal_scaling():
   np.testing.assert_allclose(osc.orientation_error(r, jnp.eye(3)), aa_3, atol=2e-2)  # small-angle
 
 
-def _osc_args(jac_6x7, rng):
-  """osc.torques' arguments: a 1 cm position error, no rotation error, the given Jacobian, an SPD mass."""
-  a_7x7 = rng.normal(size=(7, 7))
-  mass_7x7 = a_7x7 @ a_7x7.T + 7 * np.eye(7)
-  jac_6x7 = jnp.asarray(jac_6x7, jnp.float32)
+def _osc_args(jac_6x7, mass_7x7):
+  """osc.torques' arguments: a 1 cm position error, no rotation error, the given Jacobian and mass."""
   return (jnp.array([0.01, 0.0, 0.0]), jnp.eye(3), jnp.zeros(3), jnp.eye(3), jac_6x7, jnp.zeros(7),
-          jnp.full(7, 0.1), jnp.asarray(mass_7x7, jnp.float32), jnp.zeros(7), jnp.full(7, 0.2))
+          jnp.full(7, 0.1), mass_7x7, jnp.zeros(7), jnp.full(7, 0.2))
 
 
 def test_osc_torques_stay_finite_at_a_singular_pose_and_equal_the_inverse_elsewhere():
@@ -52,16 +49,18 @@ def test_osc_torques_stay_finite_at_a_singular_pose_and_equal_the_inverse_elsewh
   at a singular pose (a learned Square policy reached one: RESULTS.md), and elsewhere they agree."""
   rng = np.random.default_rng(0)
   jac_6x7 = rng.normal(size=(6, 7))
-  args = _osc_args(jac_6x7, rng)
-  mass_inv = jnp.linalg.inv(args[7])
-  lam_inv_6x6 = args[4] @ mass_inv @ args[4].T
+  a_7x7 = rng.normal(size=(7, 7))
+  mass_7x7 = jnp.asarray(a_7x7 @ a_7x7.T + 7 * np.eye(7), jnp.float32)  # SPD
+  mass_inv = jnp.linalg.inv(mass_7x7)
+  jac = jnp.asarray(jac_6x7, jnp.float32)
+  lam_inv_6x6 = jac @ mass_inv @ jac.T
   np.testing.assert_allclose(osc.task_inertia(lam_inv_6x6), jnp.linalg.inv(lam_inv_6x6), rtol=1e-3, atol=1e-4)
   singular = jac_6x7.copy()
   singular[5] = singular[3]  # two equal angular rows: the Jacobian has rank 5
-  args = _osc_args(singular, rng)
-  tau_7 = np.asarray(osc.torques(*args))
+  jac = jnp.asarray(singular, jnp.float32)
+  tau_7 = np.asarray(osc.torques(*_osc_args(jac, mass_7x7)))
   assert np.isfinite(tau_7).all() and np.abs(tau_7).max() < 1e3, tau_7
-  lam_inv_6x6 = np.asarray(args[4] @ jnp.linalg.inv(args[7]) @ args[4].T, np.float64)
+  lam_inv_6x6 = np.asarray(jac @ mass_inv @ jac.T, np.float64)
   pinv_6x6 = np.asarray(osc.task_inertia(jnp.asarray(lam_inv_6x6, jnp.float32)), np.float64)
   np.testing.assert_allclose(pinv_6x6 @ lam_inv_6x6 @ pinv_6x6, pinv_6x6, atol=1e-3)  # Moore-Penrose
   np.testing.assert_allclose(lam_inv_6x6 @ pinv_6x6 @ lam_inv_6x6, lam_inv_6x6, atol=1e-4)

@@ -50,6 +50,9 @@ def get_config(variant: str = "default") -> ml_collections.ConfigDict:
   # each training episode also mirrored across the goal T's axis (envs/pusht/mirror.py): 180 episodes for
   # DP's 90, +0.089 score at 3,000 steps (0.675 -> 0.764, H200, benchmarks/RESULTS.md); "" for DP's data alone
   cfg.data.augment = "pusht_mirror"
+  # dropout 0.1 instead of DP-T's 0.01: +0.066 score at 3,000 steps (0.760 -> 0.826), and longer training now
+  # pays (0.861 at 10,000 steps; H100, benchmarks/RESULTS.md "More dropout, then longer training")
+  cfg.model.dropout = 0.1
   cfg.train.num_epochs = 600
   cfg.train.steps_per_call = 10
   cfg.eval.enabled = True

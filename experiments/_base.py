@@ -22,7 +22,7 @@ def base_config() -> ml_collections.ConfigDict:
   cfg.data.split_seed = 42
   cfg.data.filter_key = ""
   cfg.data.image_key = ""             # image policies: the frames' data key (PushT zarr: "img")
-  cfg.data.augment = ""               # comma-separated ejax.data.augment names, e.g. "pusht_mirror"; "" = none
+  cfg.data.augment = ""               # comma-separated ejax.data.augment names ("pusht_mirror"); "" = none
 
   cfg.model = ml_collections.ConfigDict()
   cfg.model.width = 256               # DP-T's

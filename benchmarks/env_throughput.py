@@ -43,7 +43,7 @@ def make_rollout(env: pusht_env.PushT, n_steps: int, contact_bias: float):
     state, _ = jax.lax.scan(body, state, jnp.arange(n_steps))
     return state
 
-  return jax.jit(rollout, donate_argnums=0)
+  return jax.jit(rollout, donate_argnums=0, compiler_options=env.compiler_options)
 
 
 def bench_one(env: pusht_env.PushT, num_envs: int, n_steps: int, repeats: int, contact_bias: float) -> dict:

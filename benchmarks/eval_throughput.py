@@ -38,7 +38,8 @@ def main(argv=None) -> int:
   for n in args.episodes:
     init = jnp.asarray(evaluate.initial_states(n, cfg.eval.seed_start))
     t0 = time.perf_counter()
-    fn = jax.jit(rollout).lower(params, init, jax.random.key(1)).compile()
+    jitted = jax.jit(rollout, compiler_options=env.compiler_options)
+    fn = jitted.lower(params, init, jax.random.key(1)).compile()
     compile_s = time.perf_counter() - t0
     times = []
     for r in range(args.repeats):

@@ -174,7 +174,8 @@ def evaluate_groups(groups: Sequence[Trained], num_episodes: int, key: jax.Array
                                   max_steps, record=len(init_Nx5) if record else 0)
   params = [g.params_K for g in groups]
   t0 = time.perf_counter()
-  compiled = jax.jit(rollout).lower(params, init_Nx5, key).compile()
+  jitted = jax.jit(rollout, compiler_options=getattr(env, "compiler_options", None))
+  compiled = jitted.lower(params, init_Nx5, key).compile()
   t1 = time.perf_counter()
   results, trace = jax.device_get(jax.block_until_ready(compiled(params, init_Nx5, key)))
   t2 = time.perf_counter()

@@ -27,6 +27,17 @@ class State:
   info: dict[str, Any]
 
 
+def compiler_options() -> dict:
+  """XLA options to jit an MJX env's graphs with (``jax.jit(..., compiler_options=env.compiler_options)``).
+
+  On CPU, XLA's fusion emitters compile MJX's level-by-level kinematics of the 12-body arm chain into code
+  ~10x slower than the legacy emitters (kinematics of a 7-hinge chain: 6.0 ms vs 0.5 ms; a 64-env Lift
+  step: ~25 s vs 0.14 s on this repo's 2-core CPU machine), and compile PushT's rollouts slower (a
+  1,000-episode evaluation with the policy: 57 s vs 47 s to compile, 92 s vs 95 s to run, the same scores),
+  so they are switched off there. Elsewhere none."""
+  return {"xla_cpu_use_fusion_emitters": False} if jax.default_backend() == "cpu" else {}
+
+
 def freeze_where(done, old: State, new: State) -> State:
   """`old` where `done` (a scalar per env), else `new`: masks the whole pytree so done envs stay put."""
   return jax.tree_util.tree_map(lambda o, n: jnp.where(done, o, n), old, new)

@@ -48,8 +48,8 @@ class PushTGym(gymnasium.Env):
       "agent_pos": box((2,), 512.0),
     })
     self.action_space = spaces.Box(low=0.0, high=512.0, shape=(2,), dtype=np.float32)
-    self._reset_to = jax.jit(self.mjx_env.reset_to)
-    self._step = jax.jit(self.mjx_env.step)
+    self._reset_to = jax.jit(self.mjx_env.reset_to, compiler_options=self.mjx_env.compiler_options)
+    self._step = jax.jit(self.mjx_env.step, compiler_options=self.mjx_env.compiler_options)
     self._state = None
     self._last_action = None
 

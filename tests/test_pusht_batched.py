@@ -60,7 +60,6 @@ def test_jit_vmap_1024_envs_300_steps(pusht_env):
   act_TxBx2 = act_TxBx2.at[50:, 0, 0].set(jnp.nan)
   # (the same action block is replayed for steps 150..299)
 
-  @jax.jit
   @chex.assert_max_traces(n=1)
   def rollout(state, act_TxBx2):
     def body(state, act_Bx2):
@@ -68,6 +67,9 @@ def test_jit_vmap_1024_envs_300_steps(pusht_env):
       return state, state.obs["state"]
 
     return jax.lax.scan(body, state, act_TxBx2)
+
+  # legacy CPU emitters (envs.base.compiler_options): 124 s for this test, not 163
+  rollout = jax.jit(rollout, compiler_options=pusht_env.compiler_options)
 
   mid, obs1_TxBx5 = rollout(state, act_TxBx2)
   final, obs2_TxBx5 = rollout(mid, act_TxBx2)  # same shapes: no retrace

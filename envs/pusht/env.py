@@ -67,6 +67,11 @@ class PushT:
     if self.pixels:
       self.observation_shapes["pixels"] = (self.pixel_size, self.pixel_size, 3)
 
+  @property
+  def compiler_options(self) -> dict:
+    """XLA options for jitting this env's graphs (envs.base.compiler_options: legacy emitters on CPU)."""
+    return base.compiler_options()
+
   # what ejax.diagnose labels and maps: the initial-state vector's columns, the block's start, the scene
   initial_state_names = ("agent_x", "agent_y", "block_x", "block_y", "block_angle")
   workspace = (0.0, 512.0)

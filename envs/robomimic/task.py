@@ -33,15 +33,6 @@ GRIPPER_TRAVEL_S = 0.4  # robosuite: 0.01 of the [-1, 1] command per 2 ms step
 EPISODE_CHUNK_CPU = 250
 
 
-def compiler_options() -> dict:
-  """XLA options to jit these envs with (jax.jit(..., compiler_options=env.compiler_options)).
-
-  On CPU, XLA's fusion emitters compile MJX's level-by-level kinematics of the 12-body arm chain into code
-  ~10x slower than the legacy emitters (kinematics of a 7-hinge chain: 6.0 ms vs 0.5 ms; a 64-env Lift
-  step: ~25 s vs 0.14 s on this repo's 2-core CPU machine), so they are switched off there."""
-  return {"xla_cpu_use_fusion_emitters": False} if jax.default_backend() == "cpu" else {}
-
-
 class ArmTask:
   """Base of the robomimic tasks. Subclasses set NAME, OBJECT_DIM, INIT_DIM and implement
   objects_xml(), pairs_xml(), sample_object_init(key), place_objects(qpos, init), success(data),
@@ -73,7 +64,7 @@ class ArmTask:
 
   @property
   def compiler_options(self) -> dict:
-    return compiler_options()
+    return base.compiler_options()
 
   @property
   def episode_chunk(self) -> int | None:

@@ -40,7 +40,7 @@ def test_trained_policy_beats_random_actions(trained):
   rollout = evaluate.make_rollout(env, evaluate.random_act_fn(0.0, 512.0, cfg.data.n_action_steps), obs_fn,
                                   cfg.data.obs_horizon, cfg.data.n_action_steps, MAX_STEPS)
   init = jnp.asarray(evaluate.initial_states(EPISODES, cfg.eval.seed_start))
-  random_results, _ = jax.jit(rollout)(None, init, jax.random.key(0))
+  random_results, _ = jax.jit(rollout, compiler_options=env.compiler_options)(None, init, jax.random.key(0))
   random_score = evaluate.summarize(jax.device_get(random_results))["score"]
   assert final["score"] > random_score + 0.02, (final["score"], random_score)
 

@@ -176,11 +176,11 @@ def random_policy_eval(mesh, num_episodes=1024, max_steps=16):
                                   pol.n_action_steps, max_steps)
   init_Nx5, key = evaluate.initial_states(num_episodes), jax.random.key(1)
   if mesh is None:
-    results, _ = jax.jit(rollout)(params, jnp.asarray(init_Nx5), key)
+    results, _ = jax.jit(rollout, compiler_options=env.compiler_options)(params, jnp.asarray(init_Nx5), key)
   else:
     init_Nx5, params = evaluate.place(init_Nx5, params, mesh)
     assert init_Nx5.sharding == sharding.batch_sharding(mesh)
-    fn = jax.jit(rollout, out_shardings=sharding.replicated(mesh))
+    fn = jax.jit(rollout, out_shardings=sharding.replicated(mesh), compiler_options=env.compiler_options)
     results, _ = fn(params, init_Nx5, sharding.put(key, sharding.replicated(mesh)))
   return {k: np.asarray(v)[:num_episodes] for k, v in jax.device_get(results).items()}
 

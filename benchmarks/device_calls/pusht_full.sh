@@ -13,9 +13,11 @@ el train
 python -m ejax.train --exp pusht $PUSHT_LOWDIM_HDF5 --set model.compute_dtype=bfloat16 \
   --set eval.every_steps=${EVERY:-2000} --set eval.final_episodes=1000 --set train.time_limit_s=${TRAIN_S:-330} \
   --workdir runs/full --no-progress
-el diagnose  # DIAGNOSE=0 skips it (a short call)
-[ "${DIAGNOSE:-1}" = 1 ] && python -m ejax.evaluate --ckpt runs/full --episodes 1000 --diagnose runs/full/diagnosis --videos 8 \
-  --out runs/full/final_eval.json
+if [ "${DIAGNOSE:-1}" = 1 ]; then  # DIAGNOSE=0 skips it (a short call)
+  el diagnose
+  python -m ejax.evaluate --ckpt runs/full --episodes 1000 --diagnose runs/full/diagnosis --videos 8 \
+    --out runs/full/final_eval.json
+fi
 # what is left of the call, less ~50 s for the groups' evaluation and the packing
 LEFT=$(( ${CALL_S:-575} - ($(date +%s) - T0) - 50 ))
 el "groups: $LEFT s of training budget"

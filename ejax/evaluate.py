@@ -115,8 +115,9 @@ def in_chunks(rollout: Callable, chunk: int | None, record: int = 0) -> Callable
   more than a chunk (``--diagnose`` records them all). With no chunk, or no more episodes than one,
   ``rollout`` itself: the same draws as before.
 
-  For envs that set ``episode_chunk`` (the arm tasks on CPU: ``envs/robomimic/task.py`` says why). Only for
-  act functions that treat episodes alike: ``sweep``'s group act function splits the batch by model."""
+  For envs that set ``episode_chunk`` (the arm tasks on CPU: ``envs/robomimic/task.py`` says why), with
+  ``chunk`` from ``episodes_per_chunk`` when the rollout is ``vmap``ped over several models. Only for act
+  functions that treat episodes alike: ``sweep.evaluate_groups`` lays its batch out chunk by chunk."""
   def chunked(params, init_states_NxD, key):
     n = init_states_NxD.shape[0]
     if not chunk or n <= chunk:
@@ -143,6 +144,15 @@ def in_chunks(rollout: Callable, chunk: int | None, record: int = 0) -> Callable
     return results, jax.tree_util.tree_map_with_path(join, trace)
 
   return chunked
+
+
+def episodes_per_chunk(env, num_models: int = 1) -> int | None:
+  """Episodes of each of ``num_models`` models that one ``in_chunks`` chunk may hold. The env's
+  ``episode_chunk`` bounds the whole vmapped batch, models x episodes, because that product is what one
+  physics step sees: four Lift models x 250 episodes hang XLA's CPU runtime as 1,000 episodes of one model
+  do. At least 1 (more models than the bound: one episode each); None where the env sets no bound."""
+  chunk = getattr(env, "episode_chunk", None)
+  return max(1, chunk // num_models) if chunk else None
 
 
 def confidence_interval(x: np.ndarray, z: float = 1.96) -> tuple[float, float]:
@@ -207,7 +217,7 @@ def evaluate_params(pol: policy_lib.Policy, env, params_stack, num_episodes: int
   variants = {"params": params_stack, "noise_scale": noise_scale_K}
   rollout = make_rollout(env, variant_act_fn(pol), pol.obs_vector, pol.obs_horizon, pol.n_action_steps,
                          max_steps, record)
-  rollout = in_chunks(rollout, getattr(env, "episode_chunk", None), record)
+  rollout = in_chunks(rollout, episodes_per_chunk(env, k), record)  # vmapped over the K variants below
   mesh = mesh or sharding.make_mesh()
   sweep = jax.jit(jax.vmap(rollout, in_axes=(0, None, None)), out_shardings=sharding.replicated(mesh),
                   compiler_options=getattr(env, "compiler_options", None))

@@ -152,6 +152,9 @@ def evaluate_groups(groups: Sequence[Trained], num_episodes: int, key: jax.Array
                     max_steps: int | None = None, record: bool = False):
   """Every model of every group on the same episodes (Diffusion Policy's test seeds from ``seed_start``,
   or the given initial states), in one graph. Groups must share the env, observation keys and horizons.
+  Where the env bounds its batch (``episode_chunk``: the arm tasks on CPU), the episodes run in chunks of
+  ``evaluate.episodes_per_chunk(env, models)``, every model on each chunk, chunk c drawing from
+  ``fold_in(key, c)``; otherwise all at once, from ``key``.
 
   Returns (per group: per model a dict of per-episode numpy results; with ``record``, per group the
   trace's ``state`` as (K, E, T, 5); timings)."""
@@ -167,11 +170,21 @@ def evaluate_groups(groups: Sequence[Trained], num_episodes: int, key: jax.Array
   init_Ex5 = np.asarray(init_Ex5, np.float32)
   episodes = len(init_Ex5)
   sizes = [len(g.variants) for g in groups]
-  init_Nx5 = jnp.asarray(np.tile(init_Ex5, (sum(sizes), 1)))
+  models = sum(sizes)
+  # The env batch, flat: chunk by chunk (one chunk unless the env bounds its batch, evaluate.in_chunks),
+  # in each chunk model by model (the group act function's layout), each model on the chunk's episodes.
+  per_chunk = min(episodes, evaluate.episodes_per_chunk(env, models) or episodes)
+  num = -(-episodes // per_chunk)
+  padded_Px5 = np.concatenate([init_Ex5, np.repeat(init_Ex5[-1:], num * per_chunk - episodes, axis=0)])
+  dim = init_Ex5.shape[1]
+  init_CxMxEcxD = np.broadcast_to(padded_Px5.reshape(num, 1, per_chunk, dim), (num, models, per_chunk, dim))
+  init_Nx5 = jnp.asarray(init_CxMxEcxD.reshape(-1, dim))
   max_steps = max_steps or g0.cfg.eval.max_steps
-  rollout = evaluate.make_rollout(env, _group_act_fn(groups, episodes),
+  rollout = evaluate.make_rollout(env, _group_act_fn(groups, per_chunk),
                                   g0.policy.obs_vector, g0.policy.obs_horizon, g0.policy.n_action_steps,
-                                  max_steps, record=len(init_Nx5) if record else 0)
+                                  max_steps, record=models * per_chunk if record else 0)
+  rollout = evaluate.in_chunks(rollout, models * per_chunk if num > 1 else None,
+                               len(init_Nx5) if record else 0)
   params = [g.params_K for g in groups]
   t0 = time.perf_counter()
   jitted = jax.jit(rollout, compiler_options=getattr(env, "compiler_options", None))
@@ -179,14 +192,19 @@ def evaluate_groups(groups: Sequence[Trained], num_episodes: int, key: jax.Array
   t1 = time.perf_counter()
   results, trace = jax.device_get(jax.block_until_ready(compiled(params, init_Nx5, key)))
   t2 = time.perf_counter()
+
+  def by_model(x_N):  # (N, ...) in the layout above -> (models, episodes, ...)
+    x = np.asarray(x_N).reshape((num, models, per_chunk) + np.shape(x_N)[1:]).swapaxes(0, 1)
+    return x.reshape((models, num * per_chunk) + x.shape[3:])[:, :episodes]
+
+  results_M = {n: by_model(v) for n, v in results.items()}
+  if record:  # trace["state"] is (T, N, 5)
+    state_MxExTx5 = by_model(np.moveaxis(np.asarray(trace["state"]), 0, 1))
   per_group, traces, start = [], [], 0
   for k in sizes:
-    rows = slice(start * episodes, (start + k) * episodes)
-    per_group.append([{n: np.asarray(v[rows]).reshape(k, episodes)[i] for n, v in results.items()}
-                      for i in range(k)])
-    if record:  # trace["state"] is (T, N, 5)
-      state_NxTx5 = np.moveaxis(np.asarray(trace["state"][:, rows]), 0, 1)
-      traces.append(state_NxTx5.reshape(k, episodes, max_steps, -1))
+    per_group.append([{n: v[start + i] for n, v in results_M.items()} for i in range(k)])
+    if record:
+      traces.append(state_MxExTx5[start:start + k])
     start += k
   return per_group, traces, {"compile_s": t1 - t0, "run_s": t2 - t1}
 

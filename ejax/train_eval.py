@@ -45,7 +45,7 @@ class RunEvaluator:
       fn = evaluate.make_rollout(self.env, evaluate.policy_act_fn(self.policy), self.policy.obs_vector,
                                  self.policy.obs_horizon, self.policy.n_action_steps, self.cfg.eval.max_steps,
                                  record)
-      fn = evaluate.in_chunks(fn, getattr(self.env, "episode_chunk", None), record)
+      fn = evaluate.in_chunks(fn, evaluate.episodes_per_chunk(self.env), record)
       t0 = time.perf_counter()
       jitted = jax.jit(fn, out_shardings=sharding.replicated(self.mesh),
                        compiler_options=getattr(self.env, "compiler_options", None))

@@ -1,6 +1,8 @@
 """ejax.sweep: seeds x variants in one graph equal separate runs; every group evaluated in one graph equals
-each group evaluated alone; the tables' statistics; the notebooks' size settings."""
+each group evaluated alone, also in chunks on an env that bounds its batch; the tables' statistics; the
+notebooks' size settings."""
 
+import dataclasses
 import math
 
 import chex
@@ -163,6 +165,64 @@ def test_all_groups_in_one_graph_equal_each_group_alone(monkeypatch):
     for res, states_ExTx5 in zip(results, states_KxExTx5):
       reward_E = np.exp(-np.linalg.norm(states_ExTx5[:, -1, :2] - 256.0, axis=-1) / 100.0)
       np.testing.assert_allclose(res["final_coverage"], reward_E, rtol=1e-5)
+
+
+class _BoundedDriftEnv(_DriftEnv):
+  episode_chunk = 10  # as the arm tasks on CPU (envs/robomimic/task.py): at most 10 envs per vmapped step
+
+
+def _noiseless(group):
+  """The group with its policy's noise off: its chunks then act alike whatever key each chunk draws."""
+  return dataclasses.replace(group, policy=dataclasses.replace(group.policy, noise_scale=0.0))
+
+
+def _spy_chunks(monkeypatch):
+  widths, real = [], evaluate.in_chunks
+  monkeypatch.setattr(evaluate, "in_chunks", lambda rollout, chunk, record=0: (
+      widths.append(chunk), real(rollout, chunk, record))[1])
+  return widths
+
+
+def test_groups_on_a_bounded_env_run_every_model_on_each_chunk_of_episodes(monkeypatch):
+  """5 models x 5 episodes where the env takes 10 envs at a time (four Lift models x 250 episodes hang
+  XLA's CPU runtime): 3 chunks of 2 episodes of all 5 models, the last padded, and per model the same
+  per-episode results and recorded states as all 25 envs in one batch."""
+  groups = [_noiseless(_untrained_group("a", [], 2, 1)),
+            _noiseless(_untrained_group("b", ["model.head_width=32", "model.head_depth=2"], 3, 2))]
+  key = jax.random.key(3)
+  widths = _spy_chunks(monkeypatch)
+  monkeypatch.setattr(evaluate, "make_env", lambda cfg: _DriftEnv())
+  whole, whole_traces, _ = sweep.evaluate_groups(groups, 5, key, record=True)
+  monkeypatch.setattr(evaluate, "make_env", lambda cfg: _BoundedDriftEnv())
+  chunked, chunked_traces, _ = sweep.evaluate_groups(groups, 5, key, record=True)
+  assert widths == [None, 10]  # 10 // 5 models = 2 episodes per chunk, all five models in each
+  assert [t.shape for t in chunked_traces] == [(2, 5, 16, 5), (3, 5, 16, 5)]
+  for got_g, want_g, got_t, want_t in zip(chunked, whole, chunked_traces, whole_traces):
+    np.testing.assert_allclose(got_t, want_t, rtol=1e-5, atol=1e-4)
+    for got, want in zip(got_g, want_g):
+      assert set(got) == set(want) and got["max_reward"].shape == (5,)
+      for name in ("max_reward", "final_coverage", "length"):
+        np.testing.assert_allclose(got[name], want[name], rtol=1e-5, atol=1e-6)
+  assert not np.allclose(chunked[1][0]["final_coverage"], chunked[1][2]["final_coverage"])  # models differ
+
+
+def test_stacked_checkpoints_on_a_bounded_env_share_its_bound(monkeypatch):
+  """``evaluate_params`` vmaps its chunked rollout over the K variants, so each chunk holds bound // K
+  episodes of each; the results are those of one unbounded batch."""
+  assert evaluate.episodes_per_chunk(_BoundedDriftEnv(), 3) == 3
+  assert evaluate.episodes_per_chunk(_BoundedDriftEnv(), 20) == 1
+  assert evaluate.episodes_per_chunk(_DriftEnv(), 3) is None
+  g = _untrained_group("b", ["model.head_width=32", "model.head_depth=2"], 3, 2)
+  widths = _spy_chunks(monkeypatch)
+  key, noiseless_K = jax.random.key(5), np.zeros(3)  # each variant's noise scale: 0, no draws
+  whole, _, _ = evaluate.evaluate_params(g.policy, _DriftEnv(), g.params_K, 7, key, 16,
+                                         noise_scale_K=noiseless_K)
+  chunked, _, _ = evaluate.evaluate_params(g.policy, _BoundedDriftEnv(), g.params_K, 7, key, 16,
+                                           noise_scale_K=noiseless_K)
+  assert widths == [None, 3]
+  for got, want in zip(chunked, whole):
+    for name in ("max_reward", "final_coverage", "length"):
+      np.testing.assert_allclose(got[name], want[name], rtol=1e-5, atol=1e-6)
 
 
 def _fake_group(name, variants, per_model):

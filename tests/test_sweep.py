@@ -177,9 +177,14 @@ def _noiseless(group):
 
 
 def _spy_chunks(monkeypatch):
+  """Record the chunk width of every ``evaluate.in_chunks`` call from here on."""
   widths, real = [], evaluate.in_chunks
-  monkeypatch.setattr(evaluate, "in_chunks", lambda rollout, chunk, record=0: (
-      widths.append(chunk), real(rollout, chunk, record))[1])
+
+  def spy(rollout, chunk, record=0):
+    widths.append(chunk)
+    return real(rollout, chunk, record)
+
+  monkeypatch.setattr(evaluate, "in_chunks", spy)
   return widths
 
 

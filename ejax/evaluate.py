@@ -208,12 +208,15 @@ def variant_act_fn(pol: policy_lib.Policy) -> ActFn:
 def evaluate_params(pol: policy_lib.Policy, env, params_stack, num_episodes: int, key: jax.Array,
                     max_steps: int, seed_start: int = 100000, record: int = 0, noise_scale_K=None,
                     mesh: jax.sharding.Mesh | None = None):
-  """Evaluate K stacked parameter sets (leading axis K), each with its noise scale (default 1), on the
-  same episodes in one graph, the episodes split over ``mesh`` (default: every device).
+  """Evaluate K stacked parameter sets (leading axis K), each with its noise scale (default: the policy's,
+  the config's ``model.noise_scale``), on the same episodes in one graph, the episodes split over ``mesh``
+  (default: every device).
 
   Returns (per-variant list of per-episode numpy results, trace of the first variant, timings)."""
   k = jax.tree.leaves(params_stack)[0].shape[0]
-  noise_scale_K = jnp.ones((k,)) if noise_scale_K is None else jnp.asarray(noise_scale_K, jnp.float32)
+  if noise_scale_K is None:
+    noise_scale_K = jnp.full((k,), pol.noise_scale, jnp.float32)
+  noise_scale_K = jnp.asarray(noise_scale_K, jnp.float32)
   variants = {"params": params_stack, "noise_scale": noise_scale_K}
   rollout = make_rollout(env, variant_act_fn(pol), pol.obs_vector, pol.obs_horizon, pol.n_action_steps,
                          max_steps, record)
@@ -261,8 +264,9 @@ def parse_args(argv):
                  help="env steps per episode (default: the config's eval.max_steps)")
   p.add_argument("--seed-start", type=int, default=100000)
   p.add_argument("--seed", type=int, default=0, help="policy noise seed")
-  p.add_argument("--noise-scale", type=float, nargs="+", default=[1.0],
-                 help="energy-head noise scales to sweep (each checkpoint x each scale, one graph)")
+  p.add_argument("--noise-scale", type=float, nargs="+", default=None,
+                 help="energy-head noise scales to sweep (each checkpoint x each scale, one graph; default: "
+                      "the first checkpoint's model.noise_scale, 1 unless set)")
   p.add_argument("--samples", type=int, nargs="+", default=None,
                  help="chunks drawn per re-plan, their medoid run (each K its own graph; default: the "
                       "config's model.inference_samples)")
@@ -308,6 +312,7 @@ def main(argv=None) -> int:
       print(f"error: {e}", file=sys.stderr)
       return 2
   pol, _, record = loaded[0]
+  args.noise_scale = args.noise_scale or [pol.noise_scale]
   import ml_collections
   cfg = ml_collections.ConfigDict(record["config"])
   shapes = jax.tree.map(jnp.shape, loaded[0][1])

@@ -93,7 +93,8 @@ def from_config(cfg: ml_collections.ConfigDict, stats: dict, action_dim: int) ->
   image_key = cfg.eval.get("image_key", "pixels") if cfg.data.get("image_key", "") else ""
   return Policy(net, tuple(cfg.data.obs_keys), stats, cfg.model.noise_dist, cfg.data.obs_horizon,
                 cfg.data.horizon, cfg.data.n_action_steps, image_key=image_key,
-                inference_samples=int(cfg.model.get("inference_samples", 1)))
+                inference_samples=int(cfg.model.get("inference_samples", 1)),
+                noise_scale=float(cfg.model.get("noise_scale", 1.0)))
 
 
 def untrained(cfg: ml_collections.ConfigDict, env, key: jax.Array) -> tuple[Policy, dict]:

@@ -47,6 +47,8 @@ def base_config() -> ml_collections.ConfigDict:
   cfg.model.inference = "ddim"        # diffusion head sampler: ddim | ddpm
   cfg.model.inference_steps = 10      # diffusion head: denoising steps at inference (ddpm: 100 as DP)
   cfg.model.inference_samples = 1     # chunks drawn per re-plan; > 1 runs their medoid (ejax/policy.py)
+  cfg.model.noise_scale = 1.0         # energy head at inference: its noise times this (training draws at 1);
+                                      # ejax.evaluate --noise-scale sweeps it, then set it here
   cfg.model.image_crop = ()           # image policies: (h, w) random crop in training, centre crop in eval
   cfg.model.image_features = 64       # ResNet-18 output features per frame
   cfg.model.image_keypoints = 32      # spatial-softmax keypoints

@@ -2,6 +2,7 @@
 beat random actions, and leave a readable run directory (report, plot, videos, MCAP)."""
 
 import csv
+import dataclasses
 import json
 
 import cv2
@@ -138,13 +139,15 @@ def test_evaluate_cli_sweeps_checkpoints_and_noise_scales_in_one_graph(trained, 
 
 def test_evaluate_cli_builds_one_graph_per_samples_and_action_steps(trained, monkeypatch, tmp_path):
   """The sweep's plan without compiling it: each (K, Ta) pair is one evaluate_params call (one graph) whose
-  policy draws K chunks and executes Ta actions, and every checkpoint x noise scale is a variant in each."""
+  policy draws K chunks and executes Ta actions, and every checkpoint x noise scale is a variant in each;
+  without --noise-scale, the checkpoint's own (its config's model.noise_scale)."""
   _, _, _, workdir = trained
-  graphs = []
+  graphs, scales = [], []
 
   def fake_evaluate_params(pol, env, params_stack, num_episodes, key, max_steps, seed_start,
                            noise_scale_K=None, record=0):
     graphs.append((pol.inference_samples, pol.n_action_steps, len(noise_scale_K), num_episodes))
+    scales.append(list(noise_scale_K))
     assert max_steps == env.max_steps == 7  # --max-steps reaches the rollout and the env's truncation
     ones = np.ones(num_episodes, np.float32)
     res = {"max_reward": ones * len(graphs) / 10, "success": ones * 0, "final_coverage": ones * 0,
@@ -162,6 +165,19 @@ def test_evaluate_cli_builds_one_graph_per_samples_and_action_steps(trained, mon
       (k, ta, s) for k in (1, 4) for ta in (4, 8) for s in (0.5, 1.0)]
   assert [r["max_reward"]["mean"] for r in rows[::2]] == pytest.approx([0.1, 0.2, 0.3, 0.4])  # graph order
   assert {r["max_steps"] for r in rows} == {7}
+  assert scales[0] == [0.5, 1.0]
+  real_load = evaluate.policy_lib.load
+
+  def load_set_to(scale):
+    def load(*args):
+      pol, params, record = real_load(*args)
+      return dataclasses.replace(pol, noise_scale=scale), params, record
+    return load
+
+  for scale in (1.0, 0.3):  # the fixture's run has the default; a run trained with --set model.noise_scale
+    monkeypatch.setattr(evaluate.policy_lib, "load", load_set_to(scale))
+    assert evaluate.main(["--ckpt", str(workdir), "--episodes", "3", "--max-steps", "7"]) == 0
+    assert scales[-1] == [scale]
   with pytest.raises(SystemExit):
     evaluate.main(["--ckpt", str(workdir), "--max-steps", "0"])
 

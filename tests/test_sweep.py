@@ -230,6 +230,23 @@ def test_stacked_checkpoints_on_a_bounded_env_share_its_bound(monkeypatch):
       np.testing.assert_allclose(got[name], want[name], rtol=1e-5, atol=1e-6)
 
 
+def test_evaluations_run_the_config_s_noise_scale_unless_told_otherwise():
+  """``model.noise_scale`` reaches the policy, and ``evaluate_params`` without per-variant scales runs it:
+  at 0 the episodes are those of explicit zeros, whatever the key; at 1 they differ."""
+  g = _untrained_group("z", ["model.head_width=32", "model.head_depth=2", "model.noise_scale=0.0"], 2, 2)
+  assert g.policy.noise_scale == 0.0
+  assert _untrained_group("d", [], 1, 0).policy.noise_scale == 1.0
+  env, key = _DriftEnv(), jax.random.key(5)
+  default, _, _ = evaluate.evaluate_params(g.policy, env, g.params_K, 6, key, 16)
+  other_key, _, _ = evaluate.evaluate_params(g.policy, env, g.params_K, 6, jax.random.key(6), 16)
+  zeros, _, _ = evaluate.evaluate_params(g.policy, env, g.params_K, 6, key, 16, noise_scale_K=np.zeros(2))
+  ones, _, _ = evaluate.evaluate_params(g.policy, env, g.params_K, 6, key, 16, noise_scale_K=np.ones(2))
+  for d, o, z in zip(default, other_key, zeros):
+    np.testing.assert_allclose(d["final_coverage"], z["final_coverage"], rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(o["final_coverage"], z["final_coverage"], rtol=1e-5, atol=1e-6)
+  assert not np.allclose(default[0]["final_coverage"], ones[0]["final_coverage"])
+
+
 def _fake_group(name, variants, per_model):
   return sweep.Trained(name, ml_collections.ConfigDict(), None, None, None, variants, None, {}), per_model
 

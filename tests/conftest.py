@@ -31,8 +31,22 @@ def pytest_xdist_auto_num_workers(config) -> int:
 
 _FRESH_CACHE: list[str] = []  # the cache directory this process made (the controller's), removed at the end
 
+# Tests check behaviour, not speed, and compiling is most of a CPU test's time: XLA skips its slow
+# optimisations for the whole run (every xdist worker and test subprocess inherits XLA_FLAGS), which took
+# the suite from 1,655 to 1,090 s on this repo's 2-core machine. The few tests whose graphs run long enough
+# to want optimised code ask for it per jit (``OPTIMISED``). An XLA_FLAGS already set is left alone;
+# EJAX_TEST_FAST_COMPILE=off keeps XLA's defaults.
+FAST_COMPILE = "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true"
+OPTIMISED = {"xla_backend_optimization_level": 3, "xla_llvm_disable_expensive_passes": False}
+
 
 def pytest_configure(config):
+  if "XLA_FLAGS" not in os.environ and os.environ.get("EJAX_TEST_FAST_COMPILE", "") != "off":
+    os.environ["XLA_FLAGS"] = FAST_COMPILE
+  _use_one_compilation_cache()
+
+
+def _use_one_compilation_cache():
   """One persistent XLA compilation cache for the whole run: the controller makes a fresh directory and
   every xdist worker and test subprocess inherits it, so a graph that several tests build alike (a smoke
   config's train step, the PushT rollout) compiles once per run. Fresh per run, so a run costs what CI's

@@ -10,15 +10,16 @@ import sys
 import time
 
 import pytest
+from conftest import FAST_COMPILE
 
 from ejax import notebooks
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
 EXPECTED = {"ablation_alpha", "ablation_width", "ablation_adaln_noise", "multimodality"}
 NOTEBOOKS = sorted((REPO / "notebooks").glob("*.ipynb"))
-# Smoke numbers mean nothing, so the kernel's XLA skips its slow optimisations: compiling is most of the
-# smoke run's time (the PushT env alone is ~25 s per evaluation graph on this CPU).
-FAST_COMPILE = "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true"
+# Smoke numbers mean nothing, so the kernel's XLA skips its slow optimisations (conftest's FAST_COMPILE,
+# whatever the run's XLA_FLAGS): compiling is most of the smoke run's time (the PushT env alone is ~25 s per
+# evaluation graph on this CPU with XLA's defaults).
 PARALLEL = 2  # compiling is single-threaded: two notebooks at once use both cores of the CI machine
 
 

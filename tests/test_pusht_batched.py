@@ -7,6 +7,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import OPTIMISED
 
 from envs.pusht import seeds
 
@@ -68,8 +69,9 @@ def test_jit_vmap_1024_envs_300_steps(pusht_env):
 
     return jax.lax.scan(body, state, act_TxBx2)
 
-  # legacy CPU emitters (envs.base.compiler_options): 124 s for this test, not 163
-  rollout = jax.jit(rollout, compiler_options=pusht_env.compiler_options)
+  # legacy CPU emitters (envs.base.compiler_options): 124 s for this test, not 163; and XLA's optimisations,
+  # which the suite otherwise skips (conftest.FAST_COMPILE): 300 steps of 1,024 envs run 2x slower without
+  rollout = jax.jit(rollout, compiler_options={**pusht_env.compiler_options, **OPTIMISED})
 
   mid, obs1_TxBx5 = rollout(state, act_TxBx2)
   final, obs2_TxBx5 = rollout(mid, act_TxBx2)  # same shapes: no retrace

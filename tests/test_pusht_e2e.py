@@ -78,13 +78,15 @@ def test_evaluation_is_reproducible_and_episodes_differ(trained):
   cfg, tr, state, workdir = trained
   ev = train_eval.RunEvaluator(cfg, tr.stats, 2, workdir / "again")
   params = train.eval_params(cfg, state)
-  _, a, _, _ = ev.run(params, 16, cfg.eval.seed_start)
-  _, b, _, _ = ev.run(params, 16, cfg.eval.seed_start)
+  _, a, trace_a, _ = ev.run(params, 16, cfg.eval.seed_start, record=16)
+  _, b, trace_b, _ = ev.run(params, 16, cfg.eval.seed_start, record=16)
   for name in a:
     np.testing.assert_array_equal(a[name], b[name])
+  np.testing.assert_array_equal(trace_a["state"], trace_b["state"])
   init = evaluate.initial_states(16, cfg.eval.seed_start)
   assert len(np.unique(init, axis=0)) == 16
-  assert len(np.unique(a["final_coverage"])) > 8  # distinct final block poses
+  final_block_16x3 = trace_a["state"][-1][:, 2:]  # (agent x, y, block x, y, angle) after the last step
+  assert len(np.unique(final_block_16x3, axis=0)) == 16  # every episode ran from its own start
 
 
 def test_missing_dataset_explains_how_to_get_it(tmp_path, capsys):

@@ -214,9 +214,8 @@ def evaluate_params(pol: policy_lib.Policy, env, params_stack, num_episodes: int
 
   Returns (per-variant list of per-episode numpy results, trace of the first variant, timings)."""
   k = jax.tree.leaves(params_stack)[0].shape[0]
-  if noise_scale_K is None:
-    noise_scale_K = jnp.full((k,), pol.noise_scale, jnp.float32)
-  noise_scale_K = jnp.asarray(noise_scale_K, jnp.float32)
+  noise_scale_K = jnp.asarray(jnp.full((k,), pol.noise_scale) if noise_scale_K is None else noise_scale_K,
+                              jnp.float32)
   variants = {"params": params_stack, "noise_scale": noise_scale_K}
   rollout = make_rollout(env, variant_act_fn(pol), pol.obs_vector, pol.obs_horizon, pol.n_action_steps,
                          max_steps, record)

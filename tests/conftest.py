@@ -33,7 +33,7 @@ _FRESH_CACHE: list[str] = []  # the cache directory this process made (the contr
 
 # Tests check behaviour, not speed, and compiling is most of a CPU test's time: XLA skips its slow
 # optimisations for the whole run (every xdist worker and test subprocess inherits XLA_FLAGS), which took
-# the suite from 1,655 to 1,090 s on this repo's 2-core machine. The few tests whose graphs run long enough
+# the suite from 1,655 to 965 s on this repo's 2-core machine. The few tests whose graphs run long enough
 # to want optimised code ask for it per jit (``OPTIMISED``). An XLA_FLAGS already set is left alone;
 # EJAX_TEST_FAST_COMPILE=off keeps XLA's defaults.
 FAST_COMPILE = "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true"

@@ -3,7 +3,9 @@ beat random actions, and leave a readable run directory (report, plot, videos, M
 
 import csv
 import dataclasses
+import importlib.util
 import json
+import pathlib
 
 import cv2
 import jax
@@ -13,9 +15,11 @@ import pytest
 from mcap.reader import make_reader
 
 from ejax import config, evaluate, policy, serve, train, train_eval
+from ejax.model import policy_net
 from envs.pusht import geometry
 
 EPISODES, MAX_STEPS = 64, 200  # the issue's 64 episodes
+REPO = pathlib.Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
@@ -182,6 +186,32 @@ def test_evaluate_cli_builds_one_graph_per_samples_and_action_steps(trained, mon
     assert scales[-1] == [scale]
   with pytest.raises(SystemExit):
     evaluate.main(["--ckpt", str(workdir), "--max-steps", "0"])
+
+
+def test_noise_per_chunk_evaluation_shares_one_draw_per_chunk(trained, monkeypatch):
+  """benchmarks/eval_noise_per_chunk.py: ejax.evaluate with the checkpoint's head drawing one noise per chunk
+  (a per-step-trained run), and ejax.evaluate's own loading left as it was afterwards."""
+  _, _, _, workdir = trained
+  spec = importlib.util.spec_from_file_location("bench_eval_noise_per_chunk",
+                                                REPO / "benchmarks" / "eval_noise_per_chunk.py")
+  script = importlib.util.module_from_spec(spec)
+  spec.loader.exec_module(script)
+  seen = []
+
+  def fake_evaluate_params(pol, env, params_stack, num_episodes, key, max_steps, seed_start,
+                           noise_scale_K=None, record=0):
+    seen.append(policy_net.draw_noise(pol.net, jax.random.key(0), 1, 3, pol.noise_dist).shape)
+    ones = np.ones(num_episodes, np.float32)
+    res = {k: ones for k in ("max_reward", "success", "final_coverage", "length")} | {"nonfinite": ones * 0}
+    return [res] * len(noise_scale_K), {}, {"compile_s": 0.0, "run_s": 0.0}
+
+  monkeypatch.setattr(evaluate, "evaluate_params", fake_evaluate_params)
+  real_load = evaluate.policy_lib.load
+  assert script.main(["--ckpt", str(workdir), "--episodes", "3", "--max-steps", "7"]) == 0
+  assert evaluate.main(["--ckpt", str(workdir), "--episodes", "3", "--max-steps", "7"]) == 0
+  pol = policy.load(workdir)[0]
+  assert seen == [(1, 3, 1, pol.net.noise_dim), (1, 3, pol.horizon, pol.net.noise_dim)]
+  assert evaluate.policy_lib.load is real_load
 
 
 def test_a_checkpoint_served_for_a_control_loop(trained):

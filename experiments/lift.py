@@ -10,7 +10,8 @@ keys as robomimic's lift/ph/low_dim.hdf5, so the config reads a real robomimic f
 
 Observations: robomimic's low-dim set (object 10, robot0_eef_pos 3, robot0_eef_quat 4,
 robot0_gripper_qpos 2); actions: the 7-D OSC_POSE deltas. Evaluation: the batched evaluator on the
-MJX Lift, 400 steps (robomimic's rollout horizon), success = cube lifted.
+MJX Lift, 400 steps (robomimic's rollout horizon), success = cube lifted. The energy head runs without its
+noise at inference (`model.noise_scale=0`; `ejax.evaluate --noise-scale` sweeps it).
 
 Result: recorded in benchmarks/RESULTS.md once measured on the GPU.
 """
@@ -45,6 +46,10 @@ def robomimic_config(task: str, variant: str) -> ml_collections.ConfigDict:
   cfg.data.action_key = "actions"
   cfg.data.filter_key = "mask/train"
   cfg.data.val_ratio = 0.02
+  # The head's noise at inference off: these actions are OSC deltas, so a chunk's per-step sampling errors
+  # add up over its executed steps. On 250 CPU episodes a 1.97 M-parameter policy scored Can 0.988 at 0
+  # against 0.724 at 1, Square 0.936 against 0.392 (benchmarks/RESULTS.md); PushT's absolute targets want 1.
+  cfg.model.noise_scale = 0.0
   cfg.train.num_epochs = 1000
   cfg.train.steps_per_call = 10
   cfg.eval.enabled = True

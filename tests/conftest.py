@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib
+import importlib.util
 import os
 import pathlib
 
@@ -38,6 +39,14 @@ _FRESH_CACHE: list[str] = []  # the cache directory this process made (the contr
 # EJAX_TEST_FAST_COMPILE=off keeps XLA's defaults.
 FAST_COMPILE = "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true"
 OPTIMISED = {"xla_backend_optimization_level": 3, "xla_llvm_disable_expensive_passes": False}
+
+
+def benchmark_script(name: str):
+  """benchmarks/<name>.py imported as a module (the scripts are not a package)."""
+  spec = importlib.util.spec_from_file_location(f"bench_{name}", REPO / "benchmarks" / f"{name}.py")
+  module = importlib.util.module_from_spec(spec)
+  spec.loader.exec_module(module)
+  return module
 
 
 def pytest_configure(config):

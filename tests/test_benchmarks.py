@@ -1,23 +1,14 @@
 """Every GPU benchmark script runs on the CPU at tiny sizes and writes its JSON record (figures, card,
 commit, command). Correctness only: CPU timings say nothing about the GPU's."""
 
-import importlib.util
 import json
 import pathlib
 
 import numpy as np
 import pytest
+from conftest import benchmark_script as script
 
 from ejax import config
-
-REPO = pathlib.Path(__file__).resolve().parents[1]
-
-
-def script(name: str):
-  spec = importlib.util.spec_from_file_location(f"bench_{name}", REPO / "benchmarks" / f"{name}.py")
-  module = importlib.util.module_from_spec(spec)
-  spec.loader.exec_module(module)
-  return module
 
 
 def record(path: pathlib.Path) -> dict:

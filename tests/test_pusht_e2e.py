@@ -3,15 +3,14 @@ beat random actions, and leave a readable run directory (report, plot, videos, M
 
 import csv
 import dataclasses
-import importlib.util
 import json
-import pathlib
 
 import cv2
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import benchmark_script
 from mcap.reader import make_reader
 
 from ejax import config, evaluate, policy, serve, train, train_eval
@@ -19,7 +18,6 @@ from ejax.model import policy_net
 from envs.pusht import geometry
 
 EPISODES, MAX_STEPS = 64, 200  # the issue's 64 episodes
-REPO = pathlib.Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
@@ -192,10 +190,7 @@ def test_noise_per_chunk_evaluation_shares_one_draw_per_chunk(trained, monkeypat
   """benchmarks/eval_noise_per_chunk.py: ejax.evaluate with the checkpoint's head drawing one noise per chunk
   (a per-step-trained run), and ejax.evaluate's own loading left as it was afterwards."""
   _, _, _, workdir = trained
-  spec = importlib.util.spec_from_file_location("bench_eval_noise_per_chunk",
-                                                REPO / "benchmarks" / "eval_noise_per_chunk.py")
-  script = importlib.util.module_from_spec(spec)
-  spec.loader.exec_module(script)
+  script = benchmark_script("eval_noise_per_chunk")
   seen = []
 
   def fake_evaluate_params(pol, env, params_stack, num_episodes, key, max_steps, seed_start,

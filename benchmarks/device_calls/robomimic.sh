@@ -1,6 +1,6 @@
 # Issue 9 on the GPU: per task (TASKS, default "lift can square") 200 scripted-expert demonstrations generated
 # in batched MJX, Energy Policy trained on them (bf16, EPOCHS epochs, at most TRAIN_S s), evaluated on 1,000
-# episodes of 400 steps; then batch-1 latency and parameters of the lift policy.
+# episodes of 400 steps; then batch-1 latency and parameters of the first task's policy.
 # EVAL_EVERY=N (steps, default 0: off) adds periodic evaluations on EVAL_EPISODES (default 200) episodes, the
 # run's success against epochs (report.json's eval_history): on the CPU a small Can policy scored 0.732 after
 # 12 epochs and 0.580 after 59 (RESULTS.md), so the final weights of a long run may not be its best. Off by
@@ -26,6 +26,8 @@ for T in ${TASKS:-lift can square}; do
   [ -n "${NOISE:-}" ] && { el "$T: noise sweep"; python -m ejax.evaluate --ckpt runs/rm_$T --episodes 1000 \
     --noise-scale $NOISE --out runs/rm_$T/noise_sweep.json; }
 done  # the HDF5s stay in runs/rm (pack.sh leaves *.hdf5 behind)
-el latency; python benchmarks/latency.py --exp lift --set data.path=runs/rm/lift.hdf5 --heads energy --dtypes bfloat16 \
-  --variants jit actor --calls 300 --out runs/rm/latency_lift.json
+# batch-1 latency of the first task whose data this call made (lift unless TASKS leaves it out)
+for T in ${TASKS:-lift can square}; do [ -f runs/rm/$T.hdf5 ] && break; done
+[ -f runs/rm/$T.hdf5 ] && { el "latency ($T)"; python benchmarks/latency.py --exp $T --set data.path=runs/rm/$T.hdf5 \
+  --heads energy --dtypes bfloat16 --variants jit actor --calls 300 --out runs/rm/latency_$T.json; }
 el done

@@ -2,6 +2,7 @@
 
     python -m ejax.data.generate --task can --num 200 --out ~/.cache/ejax/data/can_mjx_200.hdf5
     python -m ejax.train --exp can
+    python -m ejax.train --exp can:cpu     # the policy RESULTS.md measured on a CPU
     python -m ejax.train --exp can:smoke
 
 Same settings as experiments/lift.py (robomimic low-dim keys; `object` is 14-D here), evaluated on the
@@ -14,7 +15,7 @@ import ml_collections
 
 from experiments import lift
 
-VARIANTS = ("default", "smoke")
+VARIANTS = lift.VARIANTS
 
 
 def get_config(variant: str = "default") -> ml_collections.ConfigDict:

@@ -6,6 +6,7 @@ keys as robomimic's lift/ph/low_dim.hdf5, so the config reads a real robomimic f
     python -m ejax.data.generate --task lift --num 200 --out ~/.cache/ejax/data/lift_mjx_200.hdf5
 
     python -m ejax.train --exp lift
+    python -m ejax.train --exp lift:cpu             # the 1.97 M-parameter policy RESULTS.md measured on a CPU
     python -m ejax.train --exp lift:smoke           # seconds of training on a CPU; what the tests run
 
 Observations: robomimic's low-dim set (object 10, robot0_eef_pos 3, robot0_eef_quat 4,
@@ -25,7 +26,7 @@ import ml_collections
 
 from experiments import _base
 
-VARIANTS = ("default", "smoke")
+VARIANTS = ("default", "cpu", "smoke")
 TASK = "lift"
 OBS_KEYS = ("object", "robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos")
 
@@ -56,6 +57,21 @@ def robomimic_config(task: str, variant: str) -> ml_collections.ConfigDict:
   cfg.eval.env = task
   cfg.eval.num_envs = 1000
   cfg.eval.max_steps = 400
+  if variant == "cpu":
+    # The policy benchmarks/RESULTS.md trained on a 2-core CPU (~30 min) and evaluated on 1,000 episodes of
+    # 400 steps (25-30 min): 1.97 M parameters (Can and Square: 14-D `object`), 8,000 steps at batch 64 (~25
+    # epochs of 200 demonstrations), fp32: Can 0.993, Square 0.935 at the arm configs' noise 0.
+    cfg.model.width = 128
+    cfg.model.depth = 4
+    cfg.model.head_width = 256
+    cfg.model.head_depth = 3
+    cfg.optim.lr = 1e-3
+    cfg.train.batch_size = 64
+    cfg.train.num_epochs = 0
+    cfg.train.num_steps = 8000
+    cfg.train.log_every = 500
+    cfg.train.ckpt_every = 4000
+    cfg.train.val_every = 4000
   if variant == "smoke":
     _base.smoke(cfg, num_steps=10)
     cfg.eval.num_envs = 2

@@ -3,6 +3,7 @@ Energy Policy.
 
     python -m ejax.data.generate --task square --num 200 --out ~/.cache/ejax/data/square_mjx_200.hdf5
     python -m ejax.train --exp square
+    python -m ejax.train --exp square:cpu  # the policy RESULTS.md measured on a CPU
     python -m ejax.train --exp square:smoke
 
 Same settings as experiments/lift.py (robomimic low-dim keys; `object` is the nut's 14-D pose and its pose
@@ -16,7 +17,7 @@ import ml_collections
 
 from experiments import lift
 
-VARIANTS = ("default", "smoke")
+VARIANTS = lift.VARIANTS
 
 
 def get_config(variant: str = "default") -> ml_collections.ConfigDict:

@@ -115,6 +115,21 @@ def test_can_smoke_config_trains_and_evaluates_in_the_mjx_env(tmp_path, write_ro
   assert final["mean_length"] == 8  # no can in bin2 after 8 random steps: ran to the limit
 
 
+@pytest.mark.parametrize("exp,object_dim,num_params", [
+    ("can:cpu", 14, 1_970_695), ("square:cpu", 14, 1_970_695), ("lift:cpu", 10, 1_970_183)])
+def test_cpu_variant_is_the_policy_results_measured(exp, object_dim, num_params):
+  """The arm tasks' cpu variant builds the 1.97 M-parameter policy of RESULTS.md's CPU runs (the parameter
+  counts their report.json files record), at 8,000 steps of batch 64, evaluated at the arm tasks' noise 0."""
+  from ejax import config
+  from ejax.model import policy_net
+  cfg = config.load(exp)
+  net = policy_net.build(cfg.model, action_dim=7, obs_horizon=cfg.data.obs_horizon, horizon=cfg.data.horizon)
+  shapes = jax.eval_shape(lambda k: policy_net.init_params(net, k, object_dim + 3 + 4 + 2), jax.random.key(0))
+  assert policy_net.count_params(shapes) == num_params
+  assert (cfg.train.num_steps, cfg.train.batch_size, cfg.optim.lr) == (8000, 64, 1e-3)
+  assert cfg.model.noise_scale == 0.0 and cfg.eval.max_steps == 400 and cfg.eval.num_envs == 1000
+
+
 @pytest.fixture(scope="module")
 def grasp_trace(env):
   """The Can expert (no noise, fixed pace) on a can placed under the start pose: down, pinch, lift."""

@@ -6,7 +6,8 @@
     python -m ejax.train --exp can:smoke
 
 Same settings as experiments/lift.py (robomimic low-dim keys; `object` is 14-D here), evaluated on the
-MJX Can for 400 steps. Result: recorded in benchmarks/RESULTS.md once measured on the GPU.
+MJX Can for 400 steps. Result (benchmarks/RESULTS.md): the `cpu` variant, trained and evaluated on a
+2-core CPU, succeeds in 0.993 of 1,000 episodes; the default's GPU run is not measured yet.
 """
 
 from __future__ import annotations

@@ -14,7 +14,8 @@ robot0_gripper_qpos 2); actions: the 7-D OSC_POSE deltas. Evaluation: the batche
 MJX Lift, 400 steps (robomimic's rollout horizon), success = cube lifted. The energy head runs without its
 noise at inference (`model.noise_scale=0`; `ejax.evaluate --noise-scale` sweeps it).
 
-Result: recorded in benchmarks/RESULTS.md once measured on the GPU.
+Result (benchmarks/RESULTS.md): the `cpu` variant, trained and evaluated on a 2-core CPU, lifts the cube in
+1,000 of 1,000 episodes; the default's GPU run is not measured yet.
 """
 
 from __future__ import annotations
@@ -60,7 +61,8 @@ def robomimic_config(task: str, variant: str) -> ml_collections.ConfigDict:
   if variant == "cpu":
     # The policy benchmarks/RESULTS.md trained on a 2-core CPU (~30 min) and evaluated on 1,000 episodes of
     # 400 steps (25-30 min): 1.97 M parameters (Can and Square: 14-D `object`), 8,000 steps at batch 64 (~25
-    # epochs of 200 demonstrations), fp32: Can 0.993, Square 0.935 at the arm configs' noise 0.
+    # epochs of 200 Can or Square demonstrations, ~105 of Lift's shorter ones), fp32: Lift 1.000, Can 0.993,
+    # Square 0.935 at the arm configs' noise 0.
     cfg.model.width = 128
     cfg.model.depth = 4
     cfg.model.head_width = 256

@@ -7,8 +7,9 @@ Energy Policy.
     python -m ejax.train --exp square:smoke
 
 Same settings as experiments/lift.py (robomimic low-dim keys; `object` is the nut's 14-D pose and its pose
-in the eef frame), evaluated on the MJX Square for 400 steps. Result: recorded in benchmarks/RESULTS.md
-once measured on the GPU.
+in the eef frame), evaluated on the MJX Square for 400 steps. Result (benchmarks/RESULTS.md): the `cpu`
+variant, trained and evaluated on a 2-core CPU, succeeds in 0.935 of 1,000 episodes; the default's GPU run is
+not measured yet.
 """
 
 from __future__ import annotations

@@ -69,7 +69,6 @@ def robomimic_config(task: str, variant: str) -> ml_collections.ConfigDict:
     cfg.model.head_depth = 3
     cfg.optim.lr = 1e-3
     cfg.train.batch_size = 64
-    cfg.train.num_epochs = 0
     cfg.train.num_steps = 8000
     cfg.train.log_every = 500
     cfg.train.ckpt_every = 4000

@@ -32,6 +32,6 @@ for T in ${TASKS:-lift can square}; do
 done  # the HDF5s stay in runs/rm (pack.sh leaves *.hdf5 behind)
 # batch-1 latency of the first task whose data this call made (lift unless TASKS leaves it out)
 for T in ${TASKS:-lift can square}; do [ -f runs/rm/$T.hdf5 ] && break; done
-[ -f runs/rm/$T.hdf5 ] && { el "latency ($T)"; python benchmarks/latency.py --exp $T --set data.path=runs/rm/$T.hdf5 \
+[ -f runs/rm/$T.hdf5 ] && { el "latency ($T)"; python benchmarks/latency.py --exp $T:${VARIANT:-default} --set data.path=runs/rm/$T.hdf5 \
   --heads energy --dtypes bfloat16 --variants jit actor --calls 300 --out runs/rm/latency_$T.json; }
 el done

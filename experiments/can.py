@@ -1,13 +1,12 @@
 """robomimic Can (PickPlaceCan, MJX port in envs/robomimic/can.py) from low-dim observations, Energy Policy.
 
     python -m ejax.data.generate --task can --num 200 --out ~/.cache/ejax/data/can_mjx_200.hdf5
-    python -m ejax.train --exp can
-    python -m ejax.train --exp can:cpu     # the policy RESULTS.md measured on a CPU
+    python -m ejax.train --exp can         # the policy RESULTS.md measured
     python -m ejax.train --exp can:smoke
 
 Same settings as experiments/lift.py (robomimic low-dim keys; `object` is 14-D here), evaluated on the
-MJX Can for 400 steps. Result (benchmarks/RESULTS.md): the `cpu` variant, trained and evaluated on a
-2-core CPU, succeeds in 0.993 of 1,000 episodes; the default's GPU run is not measured yet.
+MJX Can for 400 steps. Result (benchmarks/RESULTS.md): the default, trained and evaluated on a
+2-core CPU, succeeds in 0.993 of 1,000 episodes; its GPU run is not measured yet.
 """
 
 from __future__ import annotations

@@ -5,8 +5,8 @@ keys as robomimic's lift/ph/low_dim.hdf5, so the config reads a real robomimic f
 
     python -m ejax.data.generate --task lift --num 200 --out ~/.cache/ejax/data/lift_mjx_200.hdf5
 
-    python -m ejax.train --exp lift
-    python -m ejax.train --exp lift:cpu             # the 1.97 M-parameter policy RESULTS.md measured on a CPU
+    python -m ejax.train --exp lift                 # the 1.97 M-parameter policy RESULTS.md measured
+    python -m ejax.train --exp lift:large           # PushT's 8 x 256 backbone (not measured on an arm task)
     python -m ejax.train --exp lift:smoke           # seconds of training on a CPU; what the tests run
 
 Observations: robomimic's low-dim set (object 10, robot0_eef_pos 3, robot0_eef_quat 4,
@@ -14,8 +14,8 @@ robot0_gripper_qpos 2); actions: the 7-D OSC_POSE deltas. Evaluation: the batche
 MJX Lift, 400 steps (robomimic's rollout horizon), success = cube lifted. The energy head runs without its
 noise at inference (`model.noise_scale=0`; `ejax.evaluate --noise-scale` sweeps it).
 
-Result (benchmarks/RESULTS.md): the `cpu` variant, trained and evaluated on a 2-core CPU, lifts the cube in
-1,000 of 1,000 episodes; the default's GPU run is not measured yet.
+Result (benchmarks/RESULTS.md): the default, trained and evaluated on a 2-core CPU (~30 min of training),
+lifts the cube in 1,000 of 1,000 episodes; its GPU run is not measured yet.
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ import ml_collections
 
 from experiments import _base
 
-VARIANTS = ("default", "cpu", "smoke")
+VARIANTS = ("default", "large", "smoke")
 TASK = "lift"
 OBS_KEYS = ("object", "robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos")
 
@@ -58,11 +58,13 @@ def robomimic_config(task: str, variant: str) -> ml_collections.ConfigDict:
   cfg.eval.env = task
   cfg.eval.num_envs = 1000
   cfg.eval.max_steps = 400
-  if variant == "cpu":
+  if variant != "large":
     # The policy benchmarks/RESULTS.md trained on a 2-core CPU (~30 min) and evaluated on 1,000 episodes of
     # 400 steps (25-30 min): 1.97 M parameters (Can and Square: 14-D `object`), 8,000 steps at batch 64 (~25
     # epochs of 200 Can or Square demonstrations, ~105 of Lift's shorter ones), fp32: Lift 1.000, Can 0.993,
-    # Square 0.935 at the arm configs' noise 0.
+    # Square 0.935 at noise 0. It was the `cpu` variant until 2026-12-18, when it became the default: the
+    # former default, now `large` (PushT's 8 x 256 backbone, 3 x 512 head, batch 1024, lr 1e-4, 1,000
+    # epochs: a GPU config), has never been trained on an arm task.
     cfg.model.width = 128
     cfg.model.depth = 4
     cfg.model.head_width = 256

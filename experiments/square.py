@@ -2,14 +2,12 @@
 Energy Policy.
 
     python -m ejax.data.generate --task square --num 200 --out ~/.cache/ejax/data/square_mjx_200.hdf5
-    python -m ejax.train --exp square
-    python -m ejax.train --exp square:cpu  # the policy RESULTS.md measured on a CPU
+    python -m ejax.train --exp square      # the policy RESULTS.md measured
     python -m ejax.train --exp square:smoke
 
 Same settings as experiments/lift.py (robomimic low-dim keys; `object` is the nut's 14-D pose and its pose
-in the eef frame), evaluated on the MJX Square for 400 steps. Result (benchmarks/RESULTS.md): the `cpu`
-variant, trained and evaluated on a 2-core CPU, succeeds in 0.935 of 1,000 episodes; the default's GPU run is
-not measured yet.
+in the eef frame), evaluated on the MJX Square for 400 steps. Result (benchmarks/RESULTS.md): the default,
+trained and evaluated on a 2-core CPU, succeeds in 0.935 of 1,000 episodes; its GPU run is not measured yet.
 """
 
 from __future__ import annotations

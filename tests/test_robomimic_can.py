@@ -116,10 +116,11 @@ def test_can_smoke_config_trains_and_evaluates_in_the_mjx_env(tmp_path, write_ro
 
 
 @pytest.mark.parametrize("exp,object_dim,num_params", [
-    ("can:cpu", 14, 1_970_695), ("square:cpu", 14, 1_970_695), ("lift:cpu", 10, 1_970_183)])
-def test_cpu_variant_is_the_policy_results_measured(exp, object_dim, num_params):
-  """The arm tasks' cpu variant builds the 1.97 M-parameter policy of RESULTS.md's CPU runs (the parameter
-  counts their report.json files record), at 8,000 steps of batch 64, evaluated at the arm tasks' noise 0."""
+    ("can", 14, 1_970_695), ("square", 14, 1_970_695), ("lift", 10, 1_970_183)])
+def test_default_config_is_the_policy_results_measured(exp, object_dim, num_params):
+  """Each arm task's default config builds the 1.97 M-parameter policy of RESULTS.md's CPU runs (the
+  parameter counts their report.json files record), at 8,000 steps of batch 64, evaluated at noise 0; the
+  `large` variant keeps PushT's backbone and optimiser."""
   from ejax import config
   from ejax.model import policy_net
   cfg = config.load(exp)
@@ -128,6 +129,11 @@ def test_cpu_variant_is_the_policy_results_measured(exp, object_dim, num_params)
   assert policy_net.count_params(shapes) == num_params
   assert (cfg.train.num_steps, cfg.train.batch_size, cfg.optim.lr) == (8000, 64, 1e-3)
   assert cfg.model.noise_scale == 0.0 and cfg.eval.max_steps == 400 and cfg.eval.num_envs == 1000
+  large, pusht = config.load(f"{exp}:large"), config.load("pusht")
+  assert (large.model.width, large.model.depth, large.model.head_width, large.train.batch_size,
+          large.optim.lr) == (pusht.model.width, pusht.model.depth, pusht.model.head_width,
+                              pusht.train.batch_size, pusht.optim.lr)
+  assert large.model.noise_scale == 0.0 and large.train.num_epochs == 1000 and large.train.num_steps == 0
 
 
 @pytest.fixture(scope="module")

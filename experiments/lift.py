@@ -52,19 +52,20 @@ def robomimic_config(task: str, variant: str) -> ml_collections.ConfigDict:
   # add up over its executed steps. On 250 CPU episodes a 1.97 M-parameter policy scored Can 0.988 at 0
   # against 0.724 at 1, Square 0.936 against 0.392 (benchmarks/RESULTS.md); PushT's absolute targets want 1.
   cfg.model.noise_scale = 0.0
-  cfg.train.num_epochs = 1000
   cfg.train.steps_per_call = 10
   cfg.eval.enabled = True
   cfg.eval.env = task
   cfg.eval.num_envs = 1000
   cfg.eval.max_steps = 400
-  if variant != "large":
+  if variant == "large":
+    # PushT's backbone and optimiser (experiments/_base.py: 8 x 256, 3 x 512 head, batch 1024, lr 1e-4) for
+    # 1,000 epochs: a GPU config, the default until 2026-12-18, never trained on an arm task.
+    cfg.train.num_epochs = 1000
+  else:
     # The policy benchmarks/RESULTS.md trained on a 2-core CPU (~30 min) and evaluated on 1,000 episodes of
     # 400 steps (25-30 min): 1.97 M parameters (Can and Square: 14-D `object`), 8,000 steps at batch 64 (~25
     # epochs of 200 Can or Square demonstrations, ~105 of Lift's shorter ones), fp32: Lift 1.000, Can 0.993,
-    # Square 0.935 at noise 0. It was the `cpu` variant until 2026-12-18, when it became the default: the
-    # former default, now `large` (PushT's 8 x 256 backbone, 3 x 512 head, batch 1024, lr 1e-4, 1,000
-    # epochs: a GPU config), has never been trained on an arm task.
+    # Square 0.935 at noise 0 (the `cpu` variant until it became the default on 2026-12-18).
     cfg.model.width = 128
     cfg.model.depth = 4
     cfg.model.head_width = 256

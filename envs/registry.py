@@ -14,6 +14,10 @@ ENVS: dict[str, Callable[..., Any]] = {
   "can": can.Can,
   "square": square.Square,
   "pusht_image": functools.partial(pusht_env.PushT, pixels=True),  # + obs["pixels"], rendered in-graph
+  # the arm tasks with absolute 10-D actions [goal pos, goal rotation 6-D, gripper] (envs/robomimic/task.py)
+  "lift_abs": functools.partial(lift.Lift, action_mode="abs"),
+  "can_abs": functools.partial(can.Can, action_mode="abs"),
+  "square_abs": functools.partial(square.Square, action_mode="abs"),
 }
 
 

@@ -7,6 +7,7 @@ keys as robomimic's lift/ph/low_dim.hdf5, so the config reads a real robomimic f
 
     python -m ejax.train --exp lift                 # the 1.97 M-parameter policy RESULTS.md measured
     python -m ejax.train --exp lift:large           # PushT's 8 x 256 backbone (not measured on an arm task)
+    python -m ejax.train --exp lift:abs             # the default on absolute actions (actions_abs)
     python -m ejax.train --exp lift:smoke           # seconds of training on a CPU; what the tests run
 
 Observations: robomimic's low-dim set (object 10, robot0_eef_pos 3, robot0_eef_quat 4,
@@ -27,7 +28,7 @@ import ml_collections
 
 from experiments import _base
 
-VARIANTS = ("default", "large", "smoke")
+VARIANTS = ("default", "large", "abs", "smoke")
 TASK = "lift"
 OBS_KEYS = ("object", "robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos")
 
@@ -76,6 +77,11 @@ def robomimic_config(task: str, variant: str) -> ml_collections.ConfigDict:
     cfg.train.log_every = 500
     cfg.train.ckpt_every = 4000
     cfg.train.val_every = 4000
+  if variant == "abs":
+    # Absolute actions (Diffusion Policy's abs_action): the 10-D goal pose each delta set, which the generator
+    # writes next to the deltas (ejax.data.abs_actions), evaluated in the env variant that takes them.
+    cfg.data.action_key = "actions_abs"
+    cfg.eval.env = f"{task}_abs"
   if variant == "smoke":
     _base.smoke(cfg, num_steps=10)
     cfg.eval.num_envs = 2

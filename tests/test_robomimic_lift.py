@@ -11,7 +11,7 @@ import pytest
 from mcap.reader import make_reader
 
 from ejax import config, train
-from ejax.data import generate, robomimic_hdf5
+from ejax.data import abs_actions, generate, robomimic_hdf5
 from envs import registry
 from envs.robomimic import lift, osc
 
@@ -128,7 +128,8 @@ def test_observations_use_robomimic_keys(env, tracked):
 def _fake_trace(n_steps=6, num=3):
   rng = np.random.default_rng(0)
   obs = {"object": rng.normal(size=(n_steps, num, 10)).astype(np.float32),
-         "robot0_eef_pos": rng.normal(size=(n_steps, num, 3)).astype(np.float32)}
+         "robot0_eef_pos": rng.normal(size=(n_steps, num, 3)).astype(np.float32),
+         "robot0_eef_quat": rng.normal(size=(n_steps, num, 4)).astype(np.float32)}
   return {"obs": obs, "actions": rng.uniform(-1, 1, (n_steps, num, 7)).astype(np.float32),
           "states": rng.normal(size=(n_steps, num, 32)).astype(np.float32),
           "rewards": np.zeros((n_steps, num), np.float32)}
@@ -146,6 +147,11 @@ def test_generated_demos_are_cut_at_success_and_read_back(tmp_path, env):
   assert back.meta["env_args"]["env_kwargs"]["controller_configs"]["kp"] == 150
   full = robomimic_hdf5.read(path, ["object"], optional=["dones"])
   np.testing.assert_array_equal(full.episode(1)["actions"], trace["actions"][:5, 2])
+  # beside the deltas, the goal pose each one set (ejax.data.abs_actions), for the `abs` variants
+  absolute = robomimic_hdf5.read(path, ["robot0_eef_pos"], action_key="actions_abs")
+  np.testing.assert_allclose(absolute.episode(1)["actions"], abs_actions.delta_to_abs(
+      trace["obs"]["robot0_eef_pos"][:5, 2], trace["obs"]["robot0_eef_quat"][:5, 2], trace["actions"][:5, 2]),
+      atol=1e-6)
   assert full.episode(0)["dones"].tolist() == [0, 0, 0, 1]
   assert back.num_episodes == 1
 

@@ -8,6 +8,8 @@ envs/robomimic/README.md), keeps the first `num` successful episodes, each cut a
 robomimic's demos are, and writes them with ejax.data.robomimic_hdf5.write: data/demo_i/{actions, rewards,
 dones, states, obs/<key>}, mask/train and mask/valid (a seeded 90/10 split), env_args.
 states[t] = [time, qpos, qvel] of the simulator before action t (robosuite's flattened state layout).
+Each demo also holds actions_abs (T, 10): the goal pose each delta action set, as absolute actions
+(ejax.data.abs_actions; what the `abs` experiment variants train on).
 """
 
 from __future__ import annotations
@@ -22,8 +24,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ejax.data import abs_actions, robomimic_hdf5
 from ejax.data import episodes as episodes_lib
-from ejax.data import robomimic_hdf5
 
 ROBOSUITE_NAMES = {"lift": "Lift", "can": "PickPlaceCan", "square": "NutAssemblySquare"}
 
@@ -68,10 +70,18 @@ def make_expert_rollout(env, init_fn, act_fn, max_steps: int):
 def successful_episodes(trace: dict, success_N: np.ndarray, length_N: np.ndarray, num: int):
   """The first `num` successful episodes, each cut at its success step -> (Dataset, kept indices)."""
   kept = np.flatnonzero(success_N > 0)[:num]
+  t, n_kept = trace["actions"].shape[0], len(kept)
+
+  def flat(x_TxNxD):  # the kept episodes' steps as one batch: one compiled call for every demo
+    return x_TxNxD[:, kept].reshape(t * n_kept, -1)
+
+  pose = [flat(trace["obs"][key]) for key in abs_actions.POSE_KEYS]
+  abs_TxKx10 = abs_actions.delta_to_abs(*pose, flat(trace["actions"])).reshape(t, n_kept, -1)
   eps = []
-  for i in kept:
+  for j, i in enumerate(kept):
     n = int(length_N[i])
     ep = {"actions": trace["actions"][:n, i].astype(np.float64), "states": trace["states"][:n, i],
+          abs_actions.ABS_KEY: abs_TxKx10[:n, j],
           "rewards": trace["rewards"][:n, i].astype(np.float64),
           "dones": (np.arange(n) == n - 1).astype(np.int64)}
     for k, v in trace["obs"].items():

@@ -9,6 +9,12 @@ A 7-D robomimic action [dpos 3, drot axis-angle 3, gripper 1] sets, at the polic
 pos = eef_pos + 0.05 * a[:3] and orientation R(0.5 * a[3:6]) @ eef_mat; every physics substep then
 recomputes the torques toward that fixed goal from fresh kinematics (robosuite's sim.forward() before
 each substep's controller call).
+
+Absolute actions (robosuite's ``control_delta=False``, as Diffusion Policy trains its robomimic policies): a
+10-D action [goal pos 3 (world frame), goal rotation 6 (the 6-D form below), gripper 1] is the goal itself,
+unscaled (``set_goal_abs``). The 6-D form is the rotation matrix's first two rows (pytorch3d's
+``matrix_to_rotation_6d``, which Diffusion Policy uses); it has no wrap-around, unlike an axis-angle near pi,
+and any 6 numbers map back to a rotation (Gram-Schmidt).
 """
 
 from __future__ import annotations
@@ -81,6 +87,33 @@ def set_goal(eef_pos_3, eef_mat_3x3, action_6):
   """robosuite's set_goal (no interpolator, no limits): a delta from the current end-effector pose."""
   dpos_3, drot_3 = scale_action(action_6)
   return eef_pos_3 + dpos_3, axisangle_to_mat(drot_3) @ eef_mat_3x3
+
+
+def mat_to_rot6d(r_3x3):
+  """Rotation matrix -> its first two rows, flattened (6,) (pytorch3d's matrix_to_rotation_6d)."""
+  return r_3x3[:2].reshape(6)
+
+
+def rot6d_to_mat(r_6):
+  """(6,) -> rotation matrix by Gram-Schmidt on the two rows (pytorch3d's rotation_6d_to_matrix): exact
+  inverse of mat_to_rot6d on a rotation, a nearby rotation for any other 6 numbers (not parallel)."""
+  a1, a2 = r_6[:3], r_6[3:6]
+  b1 = a1 / jnp.maximum(_safe_norm(a1), 1e-9)
+  a2 = a2 - jnp.sum(b1 * a2) * b1
+  b2 = a2 / jnp.maximum(_safe_norm(a2), 1e-9)
+  return jnp.stack([b1, b2, jnp.cross(b1, b2)])
+
+
+def set_goal_abs(action_9):
+  """robosuite's set_goal with control_delta=False: the goal pose is the action, [pos 3, rot6d 6]."""
+  return action_9[:3], rot6d_to_mat(action_9[3:9])
+
+
+def delta_to_abs(eef_pos_3, eef_mat_3x3, action_7):
+  """The absolute action [goal pos 3, goal rot6d 6, gripper 1] that sets the goal a delta action sets from
+  this end-effector pose (``set_goal``): how a delta dataset becomes an absolute one without a replay."""
+  pos_3, mat_3x3 = set_goal(eef_pos_3, eef_mat_3x3, action_7[:6])
+  return jnp.concatenate([pos_3, mat_to_rot6d(mat_3x3), action_7[6:7]])
 
 
 def orientation_error(desired_3x3, current_3x3):

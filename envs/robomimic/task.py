@@ -7,6 +7,13 @@ success test and its `object` observation; this class does the rest as pure func
     state = jax.jit(jax.vmap(env.reset))(jax.random.split(key, 1000))
     state = jax.jit(jax.vmap(env.step))(state, action_Bx7)   # robomimic delta actions in [-1, 1]
 
+Actions (``action_mode``): ``"delta"`` (robomimic's datasets, robosuite's default) takes 7-D
+[dpos 3, drot axis-angle 3, gripper] in [-1, 1], scaled and added to the current end-effector pose;
+``"abs"`` (robosuite's control_delta=False, Diffusion Policy's abs_action) takes 10-D [goal pos 3, goal
+rotation 6-D 6, gripper] (``osc.set_goal_abs``), the registry's ``lift_abs`` / ``can_abs`` / ``square_abs``.
+Either way the goal is held for the control step's substeps; only the gripper command is clipped to [-1, 1]
+in abs mode.
+
 Initial-state vector (what `reset_to` takes, `initial_states` draws): [arm joint noise 7, task's
 object parameters...]. Control: 20 Hz, `n_substeps` physics substeps of 0.05 / n_substeps s; per substep
 the kinematics are refreshed, the OSC torques recomputed toward the goal set at the policy step, and the
@@ -46,8 +53,13 @@ class ArmTask:
   CAMERA = mjrender.Camera(lookat=(0.0, 0.0, 0.95), distance=1.7, azimuth=135.0, elevation=-30.0)
   FINGER_TIPS = False  # add panda.TIP_GEOMS (finger outline capsules) for the task's pairs
 
+  ACTION_MODES = {"delta": 7, "abs": 10}  # action size of each mode
+
   def __init__(self, max_steps: int = 400, n_substeps: int = 10, solver_iterations: int = 6,
-               ls_iterations: int = 6):
+               ls_iterations: int = 6, action_mode: str = "delta"):
+    if action_mode not in self.ACTION_MODES:
+      raise ValueError(f"unknown action_mode {action_mode!r}; valid: {sorted(self.ACTION_MODES)}")
+    self.action_mode = action_mode
     self.max_steps = int(max_steps)
     self.n_substeps = int(n_substeps)
     self.mj_model = self.load_mj_model(solver_iterations, ls_iterations)
@@ -55,7 +67,7 @@ class ArmTask:
     self._data0 = mjx.make_data(self.mjx_model)
     self._qpos0 = jnp.asarray(self.mj_model.qpos0, jnp.float32)
     self.eef_site = self.mj_model.site("eef").id
-    self.action_size = 7
+    self.action_size = self.ACTION_MODES[action_mode]
     self.observation_shapes = {
       "robot0_eef_pos": (3,), "robot0_eef_quat": (4,), "robot0_gripper_qpos": (2,),
       "robot0_gripper_qvel": (2,), "robot0_joint_pos": (7,), "robot0_joint_pos_cos": (7,),
@@ -151,18 +163,31 @@ class ArmTask:
     return jnp.clip(ctrl_2 + jnp.array([-1.0, 1.0]) * rate * sign, jnp.array([0.0, -panda.FINGER_RANGE]),
                     jnp.array([panda.FINGER_RANGE, 0.0]))
 
-  def substep(self, data: mjx.Data, action_7, goal, null_qpos_7, first):
+  def new_goal(self, eef_pos_3, eef_mat_3x3, action):
+    """The OSC goal an action sets at the policy step (``action_mode``) -> (pos (3,), mat (3, 3))."""
+    if self.action_mode == "abs":
+      return osc.set_goal_abs(action[:9])
+    return osc.set_goal(eef_pos_3, eef_mat_3x3, action[:6])
+
+  def clip_action(self, action):
+    """robosuite clips a delta action to its input range [-1, 1]; an absolute goal is taken as it is
+    (only its gripper command is clipped)."""
+    if self.action_mode == "abs":
+      return action.at[-1].set(jnp.clip(action[-1], -1.0, 1.0))
+    return jnp.clip(action, -1.0, 1.0)
+
+  def substep(self, data: mjx.Data, action, goal, null_qpos_7, first):
     """One physics substep: fresh kinematics, then (at the policy step) the goal, torques, integration.
     Equals mj_forward; set ctrl; mj_step on CPU MuJoCo."""
     m = self.mjx_model
     data = mjx.fwd_position(m, data)
     data = mjx.fwd_velocity(m, data)
     eef_pos_3, eef_mat_3x3 = self.eef_pose(data)
-    new_pos_3, new_mat_3x3 = osc.set_goal(eef_pos_3, eef_mat_3x3, action_7[:6])
+    new_pos_3, new_mat_3x3 = self.new_goal(eef_pos_3, eef_mat_3x3, action)
     goal_pos_3 = jnp.where(first, new_pos_3, goal[0])
     goal_mat_3x3 = jnp.where(first, new_mat_3x3, goal[1])
     tau_7 = self.arm_torques(data, goal_pos_3, goal_mat_3x3, null_qpos_7)
-    ctrl = jnp.concatenate([tau_7, self.gripper_ctrl(data.ctrl[panda.FINGERS], action_7[6])])
+    ctrl = jnp.concatenate([tau_7, self.gripper_ctrl(data.ctrl[panda.FINGERS], action[-1])])
     data = data.replace(ctrl=ctrl.astype(data.ctrl.dtype))
     data = mjx.fwd_actuation(m, data)
     data = mjx.fwd_acceleration(m, data)
@@ -170,16 +195,16 @@ class ArmTask:
     data = mjx.implicit(m, data)
     return data, (goal_pos_3, goal_mat_3x3)
 
-  def cpu_step(self, m: mujoco.MjModel, d: mujoco.MjData, action_7, null_qpos_7) -> None:
+  def cpu_step(self, m: mujoco.MjModel, d: mujoco.MjData, action, null_qpos_7) -> None:
     """The same control step on CPU MuJoCo (the parity tests' reference; mutates `d`): per substep
     mj_forward, the same OSC (Jacobian from mj_jacSite, mass matrix from mj_fullM), then mj_step."""
     sid = self.eef_site
-    action_7 = np.asarray(action_7)
+    action = np.asarray(action)
     for i in range(self.n_substeps):
       mujoco.mj_forward(m, d)
       pos_3, mat_3x3 = d.site_xpos[sid].copy(), d.site_xmat[sid].reshape(3, 3).copy()
       if i == 0:
-        goal = osc.set_goal(pos_3, mat_3x3, action_7[:6])
+        goal = self.new_goal(pos_3, mat_3x3, action)
       jacp, jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
       mujoco.mj_jacSite(m, d, jacp, jacr, sid)
       mass = np.zeros((m.nv, m.nv))
@@ -187,7 +212,7 @@ class ArmTask:
       tau_7 = osc.torques(*goal, pos_3, mat_3x3, np.vstack([jacp[:, :7], jacr[:, :7]]), d.qpos[:7],
                           d.qvel[:7], mass[:7, :7], d.qfrc_bias[:7], null_qpos_7)
       d.ctrl[:7] = np.clip(tau_7, -panda.TORQUE_LIMIT_7, panda.TORQUE_LIMIT_7)
-      d.ctrl[panda.FINGERS] = self.gripper_ctrl(d.ctrl[panda.FINGERS], action_7[6])
+      d.ctrl[panda.FINGERS] = self.gripper_ctrl(d.ctrl[panda.FINGERS], action[-1])
       mujoco.mj_step(m, d)
 
   def cpu_replay(self, start: base.State, act_Tx7) -> np.ndarray:
@@ -204,21 +229,21 @@ class ArmTask:
       qpos_TxQ.append(d.qpos.copy())
     return np.stack(qpos_TxQ)
 
-  def physics_step(self, data: mjx.Data, action_7, null_qpos_7) -> mjx.Data:
+  def physics_step(self, data: mjx.Data, action, null_qpos_7) -> mjx.Data:
     goal = (jnp.zeros(3), jnp.eye(3))
 
     def body(carry, i):
       data, goal = carry
-      data, goal = self.substep(data, action_7, goal, null_qpos_7, i == 0)
+      data, goal = self.substep(data, action, goal, null_qpos_7, i == 0)
       return (data, goal), None
 
     (data, _), _ = jax.lax.scan(body, (data, goal), jnp.arange(self.n_substeps))
     return mjx.kinematics(self.mjx_model, data)  # fresh poses for the observation
 
   # -- step ----------------------------------------------------------------------------------------
-  def step(self, state: base.State, action_7) -> base.State:
-    action_7 = jnp.clip(jnp.asarray(action_7, jnp.float32), -1.0, 1.0)
-    data = self.physics_step(state.data, action_7, state.info["null_qpos"])
+  def step(self, state: base.State, action) -> base.State:
+    action = self.clip_action(jnp.asarray(action, jnp.float32))
+    data = self.physics_step(state.data, action, state.info["null_qpos"])
     finite = jnp.isfinite(data.qpos).all() & jnp.isfinite(data.qvel).all()
     data = jax.tree_util.tree_map(lambda new, old: jnp.where(finite, new, old), data, state.data)
     success = finite & self.success(data)

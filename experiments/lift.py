@@ -79,9 +79,13 @@ def robomimic_config(task: str, variant: str) -> ml_collections.ConfigDict:
     cfg.train.val_every = 4000
   if variant == "abs":
     # Absolute actions (Diffusion Policy's abs_action): the 10-D goal pose each delta set, which the generator
-    # writes next to the deltas (ejax.data.abs_actions), evaluated in the env variant that takes them.
+    # writes next to the deltas (ejax.data.abs_actions), evaluated in the env variant that takes them. A goal
+    # does not add up over the chunk as a delta does, so the head keeps its trained noise: on 250 CPU Square
+    # episodes this policy scored 0.996 at noise 1 against 0.784 at 0 (the delta policy: 0.392 / 0.936;
+    # benchmarks/RESULTS.md), as PushT's absolute targets want it too.
     cfg.data.action_key = "actions_abs"
     cfg.eval.env = f"{task}_abs"
+    cfg.model.noise_scale = 1.0
   if variant == "smoke":
     _base.smoke(cfg, num_steps=10)
     cfg.eval.num_envs = 2

@@ -124,7 +124,9 @@ def test_abs_actions_cli_names_the_demo_and_key_it_lacks(tmp_path, write_robomim
 def test_abs_variant_trains_on_actions_abs_and_evaluates_in_the_abs_env(tmp_path, write_robomimic_demos):
   default, variant = config.load("lift"), config.load("lift:abs")
   assert variant.data.action_key == "actions_abs" and variant.eval.env == "lift_abs"
-  for part in ("model", "train", "optim"):
+  assert default.model.noise_scale == 0.0 and variant.model.noise_scale == 1.0  # goals: noise stays
+  variant.model.noise_scale = 0.0
+  for part in ("model", "train", "optim"):  # otherwise the default policy and recipe
     assert variant[part].to_dict() == default[part].to_dict(), part
   data = abs_actions.add_abs_actions(write_robomimic_demos(tmp_path / "d.hdf5", object_dim=10, seed=1),
                                      tmp_path / "abs.hdf5")["dst"]

@@ -131,7 +131,7 @@ def test_abs_variant_trains_on_actions_abs_and_evaluates_in_the_abs_env(tmp_path
   data = abs_actions.add_abs_actions(write_robomimic_demos(tmp_path / "d.hdf5", object_dim=10, seed=1),
                                      tmp_path / "abs.hdf5")["dst"]
   cfg = config.apply_overrides(config.load("lift:smoke"), [f"data.path={data}", "data.action_key=actions_abs",
-                                                           "eval.env=lift_abs"])
+                                                           "eval.env=lift_abs", "eval.record_episodes=0"])
   tr, _ = train.train(cfg, tmp_path / "run", progress=False)
   assert tr.info["action_dim"] == 10
   report = json.loads((tmp_path / "run" / "report.json").read_text())

@@ -13,7 +13,7 @@ import pytest
 from ejax import config, policy, train
 from ejax.data import abs_actions, robomimic_hdf5
 from envs import registry
-from envs.robomimic import lift, osc
+from envs.robomimic import experts, lift, osc
 
 STEPS = 20
 
@@ -45,9 +45,9 @@ def test_registry_abs_variants_take_ten_d_actions():
 
 @pytest.fixture(scope="module")
 def both_runs():
-  """Steer toward a pose offset by (3, -2, -4) cm and 0.3 rad about z with delta actions, closing the
-  gripper from step 10; convert the run to absolute actions from its own observations, and run those in
-  the abs env from the same start. One compiled call for both runs."""
+  """Steer toward a pose offset by (3, -2, -4) cm and 0.3 rad about z with delta actions (the experts'
+  P-controller at gain 1), closing the gripper from step 10; convert the run to absolute actions from its
+  own observations, and run those in the abs env from the same start (one compiled call per run)."""
   env_d, env_a = lift.Lift(max_steps=50), lift.Lift(max_steps=50, action_mode="abs")
 
   def run(init):
@@ -57,10 +57,9 @@ def both_runs():
     target_mat = osc.axisangle_to_mat(jnp.array([0.0, 0.0, 0.3])) @ mat0_3x3
 
     def delta_body(state, t):
-      pos_3, mat_3x3 = env_d.eef_pose(state.data)
-      rot_3 = osc.mat_to_axisangle(target_mat @ mat_3x3.T)
-      grip = jnp.where(t < 10, -1.0, 1.0)[None]
-      a_7 = jnp.concatenate([(target_3 - pos_3) / osc.POS_SCALE, rot_3 / osc.ROT_SCALE, grip])
+      a_6, _ = experts.pose_action(state.obs["robot0_eef_pos"], state.obs["robot0_eef_quat"], target_3,
+                                   target_mat, 1.0, 1.0)
+      a_7 = jnp.concatenate([a_6, jnp.where(t < 10, -1.0, 1.0)[None]])
       new = env_d.step(state, a_7)
       return new, (state.obs["robot0_eef_pos"], state.obs["robot0_eef_quat"], a_7, new.data.qpos)
 

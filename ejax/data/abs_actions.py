@@ -35,18 +35,30 @@ ABS_KEY = "actions_abs"
 POSE_KEYS = ("robot0_eef_pos", "robot0_eef_quat")  # world frame; quat xyzw (robosuite's order)
 
 
+@jax.jit
+@jax.vmap
+def _delta_to_abs_N(pos_3, quat_xyzw, a_7):
+  from envs.robomimic import osc  # at trace time: importing ejax.data does not load the MuJoCo tasks
+  mat_3x3 = osc.quat_wxyz_to_mat(jnp.concatenate([quat_xyzw[3:], quat_xyzw[:3]]))
+  return osc.delta_to_abs(pos_3, mat_3x3, jnp.clip(a_7, -1.0, 1.0))
+
+
 def delta_to_abs(eef_pos_Tx3, eef_quat_xyzw_Tx4, actions_Tx7) -> np.ndarray:
   """(T, 7) delta actions at the (T,) observed poses -> (T, 10) absolute actions, float64 (as robomimic
   stores actions). The delta is clipped to [-1, 1] first, as the controller clips it."""
-  from envs.robomimic import osc
-
-  def one(pos_3, quat_xyzw, a_7):
-    mat_3x3 = osc.quat_wxyz_to_mat(jnp.concatenate([quat_xyzw[3:], quat_xyzw[:3]]))
-    return osc.delta_to_abs(pos_3, mat_3x3, jnp.clip(a_7, -1.0, 1.0))
-
   args = [jnp.asarray(x, jnp.float32) for x in (eef_pos_Tx3, eef_quat_xyzw_Tx4, actions_Tx7)]
-  out = jax.jit(jax.vmap(one))(*args)
-  return np.asarray(out, np.float64)
+  return np.asarray(_delta_to_abs_N(*args), np.float64)
+
+
+def delta_to_abs_episodes(episodes) -> list[np.ndarray]:
+  """[(eef pos (T_i, 3), eef quat (T_i, 4), actions (T_i, 7)), ...] -> [(T_i, 10), ...]: every episode's
+  steps converted as one batch (one compile, whatever the lengths), then cut back into episodes."""
+  episodes = list(episodes)
+  if not episodes:
+    return []
+  ends = np.cumsum([len(parts[2]) for parts in episodes])
+  flat = delta_to_abs(*(np.concatenate(col) for col in zip(*episodes, strict=True)))
+  return np.split(flat, ends[:-1])
 
 
 def _demo_inputs(path: str, name: str, g: h5py.Group) -> list[np.ndarray]:
@@ -57,7 +69,7 @@ def _demo_inputs(path: str, name: str, g: h5py.Group) -> list[np.ndarray]:
       raise errors.DataError(path, f"needs '{key}' to compute absolute actions", episode=name, key=key)
   arrays = [g[key][()] for key in keys]
   for key, arr, d in zip(keys, arrays, (3, 4, 7), strict=True):
-    if arr.ndim != 2 or arr.shape != (len(arrays[2]), d):
+    if arr.shape != (len(arrays[2]), d):
       raise errors.DataError(path, f"expected shape ({len(arrays[2])}, {d}) (7-D OSC_POSE delta actions and "
                              f"the pose before each), got {arr.shape}", episode=name, key=key)
   return arrays
@@ -81,10 +93,7 @@ def add_abs_actions(src: str | os.PathLike, dst: str | os.PathLike) -> dict:
               if isinstance(f["data"][name], h5py.Group)}
   if not inputs:
     raise errors.DataError(src, "no demos under 'data'")
-  # every demo's steps in one batch (one compiled call), then cut back into demos
-  ends = np.cumsum([len(parts[2]) for parts in inputs.values()])
-  flat = delta_to_abs(*(np.concatenate(col) for col in zip(*inputs.values(), strict=True)))
-  abs_by_demo = dict(zip(inputs, np.split(flat, ends[:-1]), strict=True))
+  abs_by_demo = dict(zip(inputs, delta_to_abs_episodes(inputs.values()), strict=True))
   fd, tmp = tempfile.mkstemp(prefix=os.path.basename(dst) + ".", suffix=".tmp", dir=os.path.dirname(dst))
   os.close(fd)
   try:

@@ -70,23 +70,18 @@ def make_expert_rollout(env, init_fn, act_fn, max_steps: int):
 def successful_episodes(trace: dict, success_N: np.ndarray, length_N: np.ndarray, num: int):
   """The first `num` successful episodes, each cut at its success step -> (Dataset, kept indices)."""
   kept = np.flatnonzero(success_N > 0)[:num]
-  t, n_kept = trace["actions"].shape[0], len(kept)
-
-  def flat(x_TxNxD):  # the kept episodes' steps as one batch: one compiled call for every demo
-    return x_TxNxD[:, kept].reshape(t * n_kept, -1)
-
-  pose = [flat(trace["obs"][key]) for key in abs_actions.POSE_KEYS]
-  abs_TxKx10 = abs_actions.delta_to_abs(*pose, flat(trace["actions"])).reshape(t, n_kept, -1)
   eps = []
-  for j, i in enumerate(kept):
+  for i in kept:
     n = int(length_N[i])
     ep = {"actions": trace["actions"][:n, i].astype(np.float64), "states": trace["states"][:n, i],
-          abs_actions.ABS_KEY: abs_TxKx10[:n, j],
           "rewards": trace["rewards"][:n, i].astype(np.float64),
           "dones": (np.arange(n) == n - 1).astype(np.int64)}
     for k, v in trace["obs"].items():
       ep[f"obs/{k}"] = v[:n, i]
     eps.append(ep)
+  poses = [[ep[f"obs/{k}"] for k in abs_actions.POSE_KEYS] + [ep["actions"]] for ep in eps]
+  for ep, act_abs in zip(eps, abs_actions.delta_to_abs_episodes(poses), strict=True):
+    ep[abs_actions.ABS_KEY] = act_abs
   return episodes_lib.from_episodes(eps, "generated"), kept
 
 

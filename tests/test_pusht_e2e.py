@@ -101,31 +101,28 @@ def test_missing_dataset_explains_how_to_get_it(tmp_path, capsys):
 
 @pytest.mark.slow
 def test_evaluate_cli_sweeps_checkpoints_and_noise_scales_in_one_graph(trained, capsys, tmp_path):
+  """One compiled graph (~20 s each here): 2 checkpoints x 2 noise scales, each the medoid of 4 chunks
+  re-planned every 4 steps, and every episode of the first variant recorded for the diagnosis
+  (ejax.diagnose). Which (K, Ta) graphs a sweep builds, and the config's own K and Ta without the flags, is
+  test_evaluate_cli_builds_one_graph_per_samples_and_action_steps's."""
   _, _, _, workdir = trained
-  out = tmp_path / "sweep.json"
+  out, diag = tmp_path / "sweep.json", tmp_path / "diag"
   argv = ["--ckpt", str(workdir), "--ckpt", str(workdir), "--episodes", "8", "--noise-scale", "0", "1",
-          "--out", str(out)]
+          "--samples", "4", "--action-steps", "4", "--out", str(out), "--diagnose", str(diag),
+          "--videos", "2"]
   assert evaluate.main(argv) == 0
   rows = json.loads(out.read_text())["rows"]
   assert [(r["ckpt"], r["noise_scale"]) for r in rows] == [(str(workdir), 0.0), (str(workdir), 1.0)] * 2
+  assert {(r["inference_samples"], r["action_steps"], r["episodes"]) for r in rows} == {(4, 4, 8)}
   assert rows[0]["max_reward"] == rows[2]["max_reward"]  # same checkpoint, same scale, same episodes
+  assert rows[0]["max_reward"] != rows[1]["max_reward"]  # the noise scale reaches each variant's head
   assert "4 variant(s) x 8 episodes in one graph" in capsys.readouterr().out
-  # one more graph (each compile is ~20 s here): the medoid of 4 chunks, re-planned every 4 steps; which
-  # (K, Ta) graphs a sweep builds is test_evaluate_cli_builds_one_graph_per_samples_and_action_steps's
-  # and that graph records every episode for the diagnosis (ejax.diagnose)
-  diag = tmp_path / "diag"
-  assert evaluate.main(["--ckpt", str(workdir), "--episodes", "8", "--samples", "4", "--action-steps", "4",
-                        "--out", str(out), "--diagnose", str(diag), "--videos", "2"]) == 0
-  short = json.loads(out.read_text())["rows"]
-  assert [(r["inference_samples"], r["action_steps"], r["episodes"]) for r in short] == [(4, 4, 8)]
-  assert rows[1]["action_steps"] == 8 and rows[1]["inference_samples"] == 1  # the config's Ta and K
-  assert short[0]["max_reward"] != rows[1]["max_reward"]  # other chunks, executed 4 at a time
   with open(diag / "episodes.csv") as f:
     table = list(csv.DictReader(f))
   assert [int(r["seed"]) for r in table] == list(range(100000, 100008))
   np.testing.assert_allclose([float(r["block_x"]) for r in table], evaluate.initial_states(8)[:, 2])
   mr = np.array([float(r["max_reward"]) for r in table])
-  assert mr.mean() == pytest.approx(short[0]["max_reward"]["mean"], abs=1e-5)
+  assert mr.mean() == pytest.approx(rows[0]["max_reward"]["mean"], abs=1e-5)  # the first variant's episodes
   summary = json.loads((diag / "diagnosis.json").read_text())
   assert sum(summary["bands"].values()) == 8
   assert [w["episode"] for w in summary["worst"]] == list(np.argsort(mr, kind="stable"))  # all 8 listed
@@ -182,6 +179,7 @@ def test_evaluate_cli_builds_one_graph_per_samples_and_action_steps(trained, mon
     monkeypatch.setattr(evaluate.policy_lib, "load", load_set_to(scale))
     assert evaluate.main(["--ckpt", str(workdir), "--episodes", "3", "--max-steps", "7"]) == 0
     assert scales[-1] == [scale]
+    assert graphs[-1][:2] == (1, 8)  # without --samples / --action-steps: the config's K and Ta
   with pytest.raises(SystemExit):
     evaluate.main(["--ckpt", str(workdir), "--max-steps", "0"])
 

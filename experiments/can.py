@@ -2,7 +2,7 @@
 
     python -m ejax.data.generate --task can --num 200 --out ~/.cache/ejax/data/can_mjx_200.hdf5
     python -m ejax.train --exp can         # the policy RESULTS.md measured
-    python -m ejax.train --exp can:abs     # the same on absolute actions (0.996 on 250 CPU episodes)
+    python -m ejax.train --exp can:abs     # the same on absolute actions (0.984 on 1,000 CPU episodes)
     python -m ejax.train --exp can:smoke
 
 Same settings as experiments/lift.py (robomimic low-dim keys; `object` is 14-D here), evaluated on the

@@ -7,7 +7,7 @@ keys as robomimic's lift/ph/low_dim.hdf5, so the config reads a real robomimic f
 
     python -m ejax.train --exp lift                 # the 1.97 M-parameter policy RESULTS.md measured
     python -m ejax.train --exp lift:large           # PushT's 8 x 256 backbone (not measured on an arm task)
-    python -m ejax.train --exp lift:abs             # the default on absolute actions (actions_abs)
+    python -m ejax.train --exp lift:abs             # the default on absolute actions (0.999 on 1,000 CPU eps)
     python -m ejax.train --exp lift:smoke           # seconds of training on a CPU; what the tests run
 
 Observations: robomimic's low-dim set (object 10, robot0_eef_pos 3, robot0_eef_quat 4,

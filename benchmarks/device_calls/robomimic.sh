@@ -11,7 +11,7 @@
 # 0.772 at 0.5 on the same 250 episodes, while the 12-epoch one scored 0.820 and 0.768; a 1.97 M-parameter
 # Square policy scored 0.936 at 0 and 0.392 at 1 (RESULTS.md).
 # VARIANT=abs trains the default policy on the generated files' absolute actions (actions_abs, evaluated in the
-# *_abs envs at the trained noise 1): on the CPU it placed Square's nut in 0.996 of 250 episodes (RESULTS.md).
+# *_abs envs at the trained noise 1): on 1,000 CPU episodes of 400 steps Square 0.992, Can 0.984, Lift 0.999.
 # VARIANT=large trains each task's `large` variant instead of the default (experiments/lift.py). The default is
 # the 1.97 M-parameter policy that scored Lift 1.000, Can 0.993 and Square 0.935 on 1,000 CPU episodes (8,000
 # steps at batch 64): its GPU rows in a fraction of `large`'s training time, all three tasks in one call if

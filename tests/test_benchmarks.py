@@ -236,3 +236,44 @@ def test_failure_starts_bins_episodes_by_where_the_block_starts(tmp_path, pusht_
   (tmp_path / "bad.csv").write_text("episode,seed,max_reward\n0,1,0.5\n")
   assert fs.main(["--episodes", str(tmp_path / "bad.csv"), "--zarr", str(pusht_zarr)]) == 2
   assert "block_x" in capsys.readouterr().err
+
+
+def test_noise_zero_modes_tells_a_chunk_between_modes_from_one_inside_them():
+  import dataclasses
+
+  import jax
+  import jax.numpy as jnp
+  modes = script("noise_zero_modes")
+
+  @dataclasses.dataclass(frozen=True)
+  class Fake:  # 7-D actions in [-1, 1] (identity normalisation), H 4, To 2, Ta 2
+    bimodal: bool
+    noise_scale: float = 1.0
+    obs_horizon: int = 2
+    n_action_steps: int = 2
+    stats = {"action": {"scale": jnp.ones(7), "offset": jnp.zeros(7)}}
+
+    def sample_chunk(self, params, obs_BxTxO, key, num_samples=1):
+      b = obs_BxTxO.shape[0]
+      eps = jax.random.normal(key, (num_samples, b, 1, 7)) * self.noise_scale
+      if self.bimodal:  # all of +0.5 or all of -0.5 plus a little spread; noise 0: 0, between the two
+        x = 0.5 * jnp.sign(eps[..., :1]) * (self.noise_scale > 0) + 0.02 * eps
+      else:             # one Gaussian; noise 0: its centre
+        x = 0.3 * eps
+      return jnp.broadcast_to(x, (num_samples, b, 4, 7))
+
+  obs, demo = np.zeros((5, 2, 3), np.float32), np.full((5, 4, 7), 0.5, np.float32)
+  between = modes.summary(modes.measure(Fake(True), None, obs, demo, 32, jax.random.PRNGKey(0)))
+  inside = modes.summary(modes.measure(Fake(False), None, obs, demo, 32, jax.random.PRNGKey(0)))
+  assert set(between) == {"position", "rotation", "gripper", "all"}
+  assert between["all"]["ratio"]["median"] > 5 and between["all"]["ratio"]["frac_above_3"] == 1.0
+  assert between["all"]["demo_ratio"]["median"] < 3  # the demo's chunk is one of the modes
+  assert inside["all"]["ratio"]["median"] < 1.5 and inside["all"]["to_mean"]["median"] < 0.5
+  # state windows pad at an episode's start like the dataset: step 0's history repeats step 0
+  from ejax.data import episodes
+  ds = episodes.Dataset(data={"obs/x": np.arange(6, dtype=np.float32)[:, None],
+                              "actions": np.arange(6, dtype=np.float32)[:, None]}, episode_ends=np.array([6]),
+                        source="test")
+  o, a = modes.state_windows(ds, ("x",), 2, 3, 5, 10)
+  np.testing.assert_array_equal(o[:, :, 0], [[0, 0], [4, 5]])
+  np.testing.assert_array_equal(a[:, :, 0], [[0, 0, 1], [4, 5, 5]])

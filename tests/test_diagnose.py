@@ -7,6 +7,7 @@ import cv2
 import numpy as np
 import pytest
 
+import envs.robomimic.lift
 from ejax import diagnose
 from envs.pusht import env as pusht_env
 
@@ -70,3 +71,30 @@ def test_trace_features_become_columns_and_band_medians(tmp_path):
   assert summary["band_medians"]["never_scored"]["block_moved_px"] == 0.0
   assert summary["band_medians"]["success"]["block_moved_px"] == pytest.approx(10.0, abs=1e-4)
   assert summary["videos"] == []  # none asked for
+
+
+def test_robomimic_trace_features_by_hand():
+  # two Lift episodes of 4 recorded steps (qpos: arm 7, fingers 2, cube pos 3 + quat 4). The first lifts
+  # the cube 5 cm while its arm turns 0.1 rad a step, then succeeds at length 3 (its 4th step, after done,
+  # must not count); the second pushes the cube 3-4 cm sideways, then its arm stays put with the fingers
+  # closed: a policy come to rest
+  qpos = np.zeros((4, 2, 16))
+  qpos[:, :, 9:12] = [0.0, 0.0, 0.82]
+  qpos[:, 0, 0] = [0.0, 0.1, 0.2, 1.0]
+  qpos[:, 0, 11] += [0.0, 0.02, 0.05, 0.5]
+  qpos[:, 0, 7:9] = [0.04, -0.04]
+  qpos[1:, 1, 9:11] = [0.03, 0.04]
+  qpos[:, 1, 1] = [0.0, 0.3, 0.3, 0.3]
+  qpos[:, 1, 7:9] = [0.01, -0.01]
+  f = envs.robomimic.lift.Lift.trace_features(np.zeros((2, 10)), qpos, np.array([3, 4]))
+  np.testing.assert_allclose(f["object_rise_m"], [0.05, 0.0], atol=1e-12)
+  np.testing.assert_allclose(f["object_rise_end_m"], [0.05, 0.0], atol=1e-12)  # at length 3, not step 4
+  np.testing.assert_allclose(f["object_slide_m"], [0.0, 0.05], atol=1e-12)
+  np.testing.assert_allclose(f["arm_travel_end_rad"], [0.2, 0.3], atol=1e-12)  # STILL_STEPS covers all
+  np.testing.assert_allclose(f["finger_gap_end_m"], [0.08, 0.02])
+  assert envs.robomimic.lift.Lift.STILL_STEPS == 20
+  # only the last STILL_STEPS steps count: an arm that moved early and then rested shows ~0
+  long = np.zeros((30, 1, 16))
+  long[:5, 0, 0] = np.linspace(0, 1, 5)
+  long[5:, 0, 0] = 1.0
+  assert envs.robomimic.lift.Lift.trace_features(None, long, np.array([30]))["arm_travel_end_rad"] == 0.0

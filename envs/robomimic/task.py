@@ -142,6 +142,39 @@ class ArmTask:
       renderers[size] = mjrender.Renderer(self.mj_model, size, self.CAMERA)
     return renderers[size](qpos)
 
+  # -- diagnosis (ejax.diagnose's episodes.csv) -------------------------------------------------------
+  OBJECT_QPOS = slice(panda.NQ_ROBOT, panda.NQ_ROBOT + 7)  # every task's one free object: pos 3, quat 4
+  STILL_STEPS = 20  # the episode's last 1 s, over which ``arm_travel_end_rad`` is summed
+
+  @property
+  def initial_state_names(self) -> tuple[str, ...]:
+    return tuple(f"arm_noise_{i}" for i in range(7)) + ("object_x", "object_y", "object_yaw")
+
+  @classmethod
+  def trace_features(cls, initial_NxS, qpos_TxNxQ, length_N) -> dict[str, np.ndarray]:
+    """What each recorded episode did (host side, over its steps until done), measured from where things
+    were after its first step: the object's highest rise, its rise at the end and its farthest slide (m; a
+    highest rise of ~0: never lifted; an end rise of ~0 after a lift: dropped to the table), the arm's
+    joint travel over its last STILL_STEPS steps (rad; ~0 with no success: the arm came to rest, the policy
+    at a fixed point of its own chunks), and the finger gap at the end (m; 0.08 open, ~0 closed on
+    nothing)."""
+    del initial_NxS  # the object parameters, not a pose: the first recorded qpos is the reference
+    qpos = np.asarray(qpos_TxNxQ, np.float64)
+    length_N = np.asarray(length_N)
+    t_T = np.arange(qpos.shape[0])
+    live_TxN = t_T[:, None] < length_N[None, :]
+    obj_TxNx3 = qpos[:, :, cls.OBJECT_QPOS][..., :3]
+    last_N = np.clip(length_N - 1, 0, qpos.shape[0] - 1)
+    rise = np.where(live_TxN, obj_TxNx3[..., 2] - obj_TxNx3[:1, :, 2], -np.inf).max(0)
+    rise_end = obj_TxNx3[last_N, np.arange(qpos.shape[1]), 2] - obj_TxNx3[0, :, 2]
+    slide = np.where(live_TxN, np.linalg.norm(obj_TxNx3[..., :2] - obj_TxNx3[:1, :, :2], axis=-1), 0).max(0)
+    step_TxN = np.abs(np.diff(qpos[:, :, panda.ARM], axis=0)).sum(-1)  # travel into step t + 1
+    end_TxN = (t_T[1:, None] < length_N[None, :]) & (t_T[1:, None] >= length_N[None, :] - cls.STILL_STEPS)
+    fingers_Nx2 = qpos[last_N, np.arange(qpos.shape[1])][:, panda.FINGERS]
+    return {"object_rise_m": rise, "object_rise_end_m": rise_end, "object_slide_m": slide,
+            "arm_travel_end_rad": np.where(end_TxN, step_TxN, 0).sum(0),
+            "finger_gap_end_m": fingers_Nx2[:, 0] - fingers_Nx2[:, 1]}
+
   # -- physics -------------------------------------------------------------------------------------
   def eef_pose(self, data: mjx.Data):
     return data.site_xpos[self.eef_site], data.site_xmat[self.eef_site].reshape(3, 3)

@@ -277,3 +277,33 @@ def test_noise_zero_modes_tells_a_chunk_between_modes_from_one_inside_them():
   o, a = modes.state_windows(ds, ("x",), 2, 3, 5, 10)
   np.testing.assert_array_equal(o[:, :, 0], [[0, 0], [4, 5]])
   np.testing.assert_array_equal(a[:, :, 0], [[0, 0, 1], [4, 5, 5]])
+
+
+def test_gripper_while_carried_by_hand():
+  grip = script("gripper_while_carried")
+  # 3 episodes x 5 steps. 0: lifts at t 1-3 holding at 1.0, 0.3 (weak), -0.2 (open); done at length 4 so
+  # t = 4 (open, lifted) must not count. 1: lifted throughout at +-1 commands: one open step. 2: never lifted.
+  g_TxN = np.array([[1.0, 1.0, -1.0], [1.0, 1.0, -1.0], [0.3, 1.0, 0.1], [-0.2, -1.0, 0.1], [-1.0, 1.0, 0.1]])
+  z_TxN = np.array([[0.8, 0.8, 0.8], [0.9, 0.9, 0.8], [0.9, 0.9, 0.81], [0.9, 0.9, 0.8], [0.9, 0.9, 0.8]])
+  per = grip.carried_grip(g_TxN, z_TxN, np.array([4, 5, 5]))
+  assert list(per["lifted_steps"]) == [3, 4, 0]
+  np.testing.assert_allclose(per["min_abs_grip"], [0.2, 1.0, np.inf])
+  assert list(per["weak_steps"]) == [2, 0, 0] and list(per["open_steps"]) == [1, 1, 0]
+  s = grip.by_outcome(per, np.array([0.0, 1.0, 0.0]))
+  assert s["failure"] == {"episodes": 2, "with_weak_steps": 1, "with_open_steps": 1, "never_lifted": 1,
+                          "tilted": 0, "weak_before_tilt": 0, "tilt_before_weak": 0,
+                          "median_min_abs_grip": 0.2}
+  assert s["success"]["with_open_steps"] == 1 and s["success"]["median_min_abs_grip"] == 1.0
+  # with the object's quaternions: episode 0 tilts 90 degrees about x from t = 1 (before its weak step at
+  # t = 2), episode 1 from t = 4 (it has no weak step), episode 2 never
+  q = np.zeros((5, 3, 4))
+  q[..., 0] = 1.0
+  c, h = np.cos(np.pi / 4), np.sin(np.pi / 4)
+  q[1:, 0] = [c, h, 0, 0]
+  q[4:, 1] = [c, h, 0, 0]
+  per = grip.carried_grip(g_TxN, z_TxN, np.array([4, 5, 5]), quat_TxNx4=q)
+  assert list(per["first_weak_t"]) == [2, -1, -1] and list(per["first_tilt_t"]) == [1, 4, -1]
+  s = grip.by_outcome(per, np.array([0.0, 1.0, 0.0]))
+  f = s["failure"]
+  assert (f["tilted"], f["tilt_before_weak"], f["weak_before_tilt"]) == (1, 1, 0)
+  assert s["success"]["tilted"] == 1

@@ -98,3 +98,20 @@ def test_robomimic_trace_features_by_hand():
   long[:5, 0, 0] = np.linspace(0, 1, 5)
   long[5:, 0, 0] = 1.0
   assert envs.robomimic.lift.Lift.trace_features(None, long, np.array([30]))["arm_travel_end_rad"] == 0.0
+
+
+def test_square_trace_features_say_where_the_nut_ends_against_the_peg():
+  from envs.robomimic import square
+  # two episodes of 2 recorded steps; each ends with the nut 3-4 cm off the peg's axis (5 cm), the first
+  # turned 100 degrees about z (10 off the faces), the second tilted 20 degrees about x (level yaw 0)
+  qpos = np.zeros((2, 2, 16))
+  qpos[:, :, 9:12] = [*square.PEG_POS_3[:2], 0.9]
+  qpos[-1, :, 9:11] += [0.03, 0.04]
+  yaw, tilt = np.radians(100) / 2, np.radians(20) / 2
+  qpos[:, 0, 12:16] = [np.cos(yaw), 0, 0, np.sin(yaw)]
+  qpos[:, 1, 12:16] = [np.cos(tilt), np.sin(tilt), 0, 0]
+  f = square.Square.trace_features(None, qpos, np.array([2, 2]))
+  np.testing.assert_allclose(f["nut_peg_xy_end_m"], [0.05, 0.05], atol=1e-12)
+  np.testing.assert_allclose(f["nut_yaw_off_end_deg"], [10.0, 0.0], atol=1e-9)
+  np.testing.assert_allclose(f["nut_tilt_end_deg"], [0.0, 20.0], atol=1e-9)
+  assert "object_rise_end_m" in f  # and the arm tasks' columns

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from mujoco import mjx
 
 from envs.robomimic import osc, panda, task
@@ -96,6 +97,22 @@ class Square(task.ArmTask):
     pos_3, quat_wxyz = self.nut_pose(data)
     rel_pos_3, rel_quat = task.relative_pose(eef_pos_3, eef_mat_3x3, pos_3, osc.quat_wxyz_to_mat(quat_wxyz))
     return jnp.concatenate([pos_3, task.quat_wxyz_to_xyzw(quat_wxyz), rel_pos_3, rel_quat])
+
+  @classmethod
+  def trace_features(cls, initial_NxS, qpos_TxNxQ, length_N) -> dict:
+    """The arm tasks' columns (``task.ArmTask.trace_features``) and where the nut ends against the peg: its
+    centre's horizontal distance from the peg's axis (m; the success test wants |dx|, |dy| < 0.03), its yaw
+    off the peg's faces modulo the square's 90 degrees (0: aligned; the ring's 6.75 mm of clearance per side
+    at 0 shrinks to 0.12 mm at 45) and its tilt from level (deg)."""
+    features = super().trace_features(initial_NxS, qpos_TxNxQ, length_N)
+    qpos = np.asarray(qpos_TxNxQ, np.float64)
+    last_N = np.clip(np.asarray(length_N) - 1, 0, qpos.shape[0] - 1)
+    nut_Nx7 = qpos[last_N, np.arange(qpos.shape[1])][:, NUT_QPOS]
+    w, x, y, z = nut_Nx7[:, 3:].T
+    yaw_deg = np.degrees(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
+    tilt_deg = np.degrees(np.arccos(np.clip(1 - 2 * (x * x + y * y), -1, 1)))
+    return {**features, "nut_peg_xy_end_m": np.hypot(*(nut_Nx7[:, :2] - np.array(PEG_POS_3[:2])).T),
+            "nut_yaw_off_end_deg": np.abs((yaw_deg + 45) % 90 - 45), "nut_tilt_end_deg": tilt_deg}
 
 
 def on_peg(nut_pos_3) -> jax.Array:

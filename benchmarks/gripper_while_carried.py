@@ -1,0 +1,130 @@
+"""What an arm-task policy's gripper command does while the object is carried, split by success.
+
+Robomimic's gripper action is binary in effect (the env moves the fingers by the command's sign,
+``envs/robomimic/task.py``), and the demonstrations' commands are all +-1. A policy whose gripper channel
+drifts toward 0 while it carries the object is undecided between holding and releasing; one that crosses
+below 0 opens the fingers. Per episode of one evaluation (``ejax.evaluate``'s trace of every episode), over
+its steps until done while the object is more than ``--lifted`` m above where it was after the first step:
+
+  ``min_abs_grip``   the smallest |gripper command|
+  ``weak_steps``     steps with |command| < 0.5
+  ``open_steps``     steps with command < 0 (the fingers opening; a success's own release counts here too)
+  ``first_weak_t``   the first such step with |command| < 0.5 (-1: none)
+  ``first_tilt_t``   the first live step with the object tilted more than ``--tilt`` degrees from its start
+                     orientation's vertical (-1: none; given the object's quaternions), to tell whether the
+                     command weakened before the object turned in the grasp or after
+
+and per outcome (success / failure) the count of episodes with any weak step, any open step, and the median
+``min_abs_grip``.
+
+  python benchmarks/gripper_while_carried.py --ckpt RUN --episodes 100 --noise-scale 0 --out grip.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+import sys
+
+import jax
+import ml_collections
+import numpy as np
+
+WEAK = 0.5
+
+
+def first(mask_TxN) -> np.ndarray:
+  return np.where(mask_TxN.any(0), mask_TxN.argmax(0), -1)
+
+
+def tilt_deg(quat_wxyz_TxNx4) -> np.ndarray:
+  """Angle between the object's z axis and the world's (deg)."""
+  q = np.asarray(quat_wxyz_TxNx4, np.float64)
+  return np.degrees(np.arccos(np.clip(1 - 2 * (q[..., 1] ** 2 + q[..., 2] ** 2), -1, 1)))
+
+
+def carried_grip(grip_TxN, object_z_TxN, length_N, lifted: float = 0.03, quat_TxNx4=None,
+                 tilt: float = 30.0) -> dict[str, np.ndarray]:
+  """Per episode, over its live steps (t < length) with the object above ``lifted`` m from its height at
+  t = 0: the statistics of the module docstring (min_abs_grip is +inf where it was never lifted)."""
+  grip, z = np.asarray(grip_TxN, np.float64), np.asarray(object_z_TxN, np.float64)
+  live = np.arange(grip.shape[0])[:, None] < np.asarray(length_N)[None, :]
+  up = live & (z - z[:1] > lifted)
+  weak = up & (np.abs(grip) < WEAK)
+  out = {"lifted_steps": up.sum(0), "min_abs_grip": np.where(up, np.abs(grip), np.inf).min(0),
+         "weak_steps": weak.sum(0), "open_steps": (up & (grip < 0)).sum(0), "first_weak_t": first(weak)}
+  if quat_TxNx4 is not None:
+    turned = np.abs(tilt_deg(quat_TxNx4) - tilt_deg(np.asarray(quat_TxNx4)[:1])) > tilt
+    out["first_tilt_t"] = first(live & turned)
+  return out
+
+
+def _order(per_episode: dict, sel, before) -> int:
+  """Episodes (of ``sel``) with both a weak step and a tilt, in the order ``before(weak_t, tilt_t)``."""
+  if "first_tilt_t" not in per_episode:
+    return 0
+  w, t = per_episode["first_weak_t"][sel], per_episode["first_tilt_t"][sel]
+  both = (w >= 0) & (t >= 0)
+  return int((both & before(w, t)).sum())
+
+
+def by_outcome(per_episode: dict, success_N) -> dict:
+  success_N = np.asarray(success_N) > 0.5
+  out = {}
+  for name, sel in (("success", success_N), ("failure", ~success_N)):
+    finite = per_episode["min_abs_grip"][sel]
+    finite = finite[np.isfinite(finite)]
+    out[name] = {"episodes": int(sel.sum()),
+                 "with_weak_steps": int((per_episode["weak_steps"][sel] > 0).sum()),
+                 "with_open_steps": int((per_episode["open_steps"][sel] > 0).sum()),
+                 "never_lifted": int((per_episode["lifted_steps"][sel] == 0).sum()),
+                 "tilted": int((per_episode.get("first_tilt_t", np.full(sel.shape, -1))[sel] >= 0).sum()),
+                 "weak_before_tilt": int(_order(per_episode, sel, lambda w, t: w < t)),
+                 "tilt_before_weak": int(_order(per_episode, sel, lambda w, t: t <= w)),
+                 "median_min_abs_grip": float(np.median(finite)) if finite.size else None}
+  return out
+
+
+def main(argv=None) -> int:
+  from ejax import evaluate, record
+  from ejax import policy as policy_lib
+  ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+  ap.add_argument("--ckpt", required=True)
+  ap.add_argument("--episodes", type=int, default=100)
+  ap.add_argument("--max-steps", type=int, default=300)
+  ap.add_argument("--noise-scale", type=float, default=None, help="default: the checkpoint's")
+  ap.add_argument("--seed-start", type=int, default=100000)
+  ap.add_argument("--lifted", type=float, default=0.03, help="m above the start that counts as carried")
+  ap.add_argument("--tilt", type=float, default=30.0, help="degrees of tilt that count as turned")
+  ap.add_argument("--out", type=pathlib.Path, required=True)
+  args = ap.parse_args(argv)
+  pol, params, rec = policy_lib.load(args.ckpt)
+  cfg = ml_collections.ConfigDict(rec["config"])
+  cfg.eval.max_steps = args.max_steps
+  env = evaluate.make_env(cfg)
+  if not hasattr(env, "OBJECT_QPOS"):
+    print(f"error: {type(env).__name__} is not an arm task (envs/robomimic)", file=sys.stderr)
+    return 2
+  noise = pol.noise_scale if args.noise_scale is None else args.noise_scale
+  res, trace, timing = evaluate.evaluate_params(
+      pol, env, jax.tree.map(lambda x: x[None], params), args.episodes, jax.random.PRNGKey(0), args.max_steps,
+      args.seed_start, record=args.episodes, noise_scale_K=[noise])
+  length_N = record.episode_lengths(trace["done"])
+  obj_TxNx7 = trace["state"][:, :, env.OBJECT_QPOS]
+  per = carried_grip(trace["action"][..., -1], obj_TxNx7[..., 2], length_N, args.lifted, obj_TxNx7[..., 3:],
+                     args.tilt)
+  summary = by_outcome(per, res[0]["success"])
+  doc = {"ckpt": args.ckpt, "step": rec["step"], "noise_scale": noise, "episodes": args.episodes,
+         "max_steps": args.max_steps, "seed_start": args.seed_start, "lifted_m": args.lifted,
+         "tilt_deg": args.tilt,
+         "success": float(np.mean(res[0]["success"])), "by_outcome": summary, **timing,
+         "per_episode": {k: [float(x) if np.isfinite(x) else None for x in v] for k, v in per.items()}
+         | {"success": [float(x) for x in res[0]["success"]]}}
+  args.out.write_text(json.dumps(doc, indent=1))
+  print(json.dumps({"success_rate": doc["success"], **summary}, indent=1))
+  return 0
+
+
+if __name__ == "__main__":
+  raise SystemExit(main())

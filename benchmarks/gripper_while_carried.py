@@ -10,6 +10,9 @@ its steps until done while the object is more than ``--lifted`` m above where it
   ``weak_steps``     steps with |command| < 0.5
   ``open_steps``     steps with command < 0 (the fingers opening; a success's own release counts here too)
   ``first_weak_t``   the first such step with |command| < 0.5 (-1: none)
+  ``grasp_x/y/z_m``  where the gripper holds the object: the end-effector site in the object's frame at the
+                     first carried step (CPU MuJoCo kinematics of the recorded qpos; Square's handle runs
+                     along +x from the ring, its centre at x = 0.054)
   ``first_tilt_t``   the first live step with the object tilted more than ``--tilt`` degrees from its start
                      orientation's vertical (-1: none; given the object's quaternions), to tell whether the
                      command weakened before the object turned in the grasp or after
@@ -83,6 +86,29 @@ def by_outcome(per_episode: dict, success_N) -> dict:
                  "weak_before_tilt": int(_order(per_episode, sel, lambda w, t: w < t)),
                  "tilt_before_weak": int(_order(per_episode, sel, lambda w, t: t <= w)),
                  "median_min_abs_grip": float(np.median(finite)) if finite.size else None}
+    for k in ("grasp_x_m", "grasp_y_m", "grasp_z_m"):
+      v = per_episode.get(k, np.full(sel.shape, np.nan))[sel]
+      v = v[np.isfinite(v)]
+      out[name][f"median_{k}"] = float(np.median(v)) if v.size else None
+  return out
+
+
+def grasp_in_object(env, qpos_TxNxQ, first_carried_N) -> np.ndarray:
+  """(N, 3) end-effector site position in the object's frame at each episode's first carried step (NaN where
+  never carried): MuJoCo's kinematics on the recorded qpos, on the host."""
+  import mujoco
+  m = env.mj_model
+  d = mujoco.MjData(m)
+  out = np.full((qpos_TxNxQ.shape[1], 3), np.nan)
+  for n, t in enumerate(first_carried_N):  # one kinematics call per episode, on recorded data
+    if t < 0:
+      continue
+    d.qpos[:] = qpos_TxNxQ[t, n]
+    mujoco.mj_kinematics(m, d)
+    obj = np.asarray(qpos_TxNxQ[t, n, env.OBJECT_QPOS])
+    mat = np.zeros(9)
+    mujoco.mju_quat2Mat(mat, obj[3:])
+    out[n] = mat.reshape(3, 3).T @ (d.site_xpos[env.eef_site] - obj[:3])
   return out
 
 
@@ -114,6 +140,10 @@ def main(argv=None) -> int:
   obj_TxNx7 = trace["state"][:, :, env.OBJECT_QPOS]
   per = carried_grip(trace["action"][..., -1], obj_TxNx7[..., 2], length_N, args.lifted, obj_TxNx7[..., 3:],
                      args.tilt)
+  live = np.arange(obj_TxNx7.shape[0])[:, None] < length_N[None, :]
+  carried_N = first(live & (obj_TxNx7[..., 2] - obj_TxNx7[:1, :, 2] > args.lifted))
+  grasp_Nx3 = grasp_in_object(env, trace["state"], carried_N)
+  per.update({f"grasp_{a}_m": grasp_Nx3[:, i] for i, a in enumerate("xyz")})
   summary = by_outcome(per, res[0]["success"])
   doc = {"ckpt": args.ckpt, "step": rec["step"], "noise_scale": noise, "episodes": args.episodes,
          "max_steps": args.max_steps, "seed_start": args.seed_start, "lifted_m": args.lifted,

@@ -292,7 +292,8 @@ def test_gripper_while_carried_by_hand():
   s = grip.by_outcome(per, np.array([0.0, 1.0, 0.0]))
   assert s["failure"] == {"episodes": 2, "with_weak_steps": 1, "with_open_steps": 1, "never_lifted": 1,
                           "tilted": 0, "weak_before_tilt": 0, "tilt_before_weak": 0,
-                          "median_min_abs_grip": 0.2}
+                          "median_min_abs_grip": 0.2, "median_grasp_x_m": None, "median_grasp_y_m": None,
+                          "median_grasp_z_m": None}
   assert s["success"]["with_open_steps"] == 1 and s["success"]["median_min_abs_grip"] == 1.0
   # with the object's quaternions: episode 0 tilts 90 degrees about x from t = 1 (before its weak step at
   # t = 2), episode 1 from t = 4 (it has no weak step), episode 2 never
@@ -307,3 +308,18 @@ def test_gripper_while_carried_by_hand():
   f = s["failure"]
   assert (f["tilted"], f["tilt_before_weak"], f["weak_before_tilt"]) == (1, 1, 0)
   assert s["success"]["tilted"] == 1
+  # the grasp point in the object's frame: a Lift cube moved 0.1 m along +y and turned 90 degrees about z puts
+  # the end effector (at the arm's home pose) at the cube's local (y_eef - 0.1, -x_eef, z_eef - 0.83)
+  import mujoco
+
+  from envs.robomimic import lift
+  env = lift.Lift()
+  q = np.asarray(env.initial_qpos(np.zeros(10, np.float32)), np.float64)
+  d = mujoco.MjData(env.mj_model)
+  d.qpos[:] = q
+  mujoco.mj_kinematics(env.mj_model, d)
+  eef = d.site_xpos[env.eef_site].copy()
+  q[env.OBJECT_QPOS] = [0.0, 0.1, 0.83, np.cos(np.pi / 4), 0, 0, np.sin(np.pi / 4)]
+  got = grip.grasp_in_object(env, np.stack([q, q])[:, None], np.array([1]))
+  np.testing.assert_allclose(got[0], [eef[1] - 0.1, -eef[0], eef[2] - 0.83], atol=1e-9)
+  assert np.isnan(grip.grasp_in_object(env, q[None, None], np.array([-1]))).all()

@@ -10,6 +10,7 @@ its steps until done while the object is more than ``--lifted`` m above where it
   ``weak_steps``     steps with |command| < 0.5
   ``open_steps``     steps with command < 0 (the fingers opening; a success's own release counts here too)
   ``first_weak_t``   the first such step with |command| < 0.5 (-1: none)
+  ``first_carried_t`` the first carried step (-1: never lifted)
   ``grasp_x/y/z_m``  where the gripper holds the object: the end-effector site in the object's frame at the
                      first carried step (CPU MuJoCo kinematics of the recorded qpos; Square's handle runs
                      along +x from the ring, its centre at x = 0.054)
@@ -34,17 +35,13 @@ import jax
 import ml_collections
 import numpy as np
 
+from envs.robomimic import task
+
 WEAK = 0.5
 
 
 def first(mask_TxN) -> np.ndarray:
   return np.where(mask_TxN.any(0), mask_TxN.argmax(0), -1)
-
-
-def tilt_deg(quat_wxyz_TxNx4) -> np.ndarray:
-  """Angle between the object's z axis and the world's (deg)."""
-  q = np.asarray(quat_wxyz_TxNx4, np.float64)
-  return np.degrees(np.arccos(np.clip(1 - 2 * (q[..., 1] ** 2 + q[..., 2] ** 2), -1, 1)))
 
 
 def carried_grip(grip_TxN, object_z_TxN, length_N, lifted: float = 0.03, quat_TxNx4=None,
@@ -56,9 +53,10 @@ def carried_grip(grip_TxN, object_z_TxN, length_N, lifted: float = 0.03, quat_Tx
   up = live & (z - z[:1] > lifted)
   weak = up & (np.abs(grip) < WEAK)
   out = {"lifted_steps": up.sum(0), "min_abs_grip": np.where(up, np.abs(grip), np.inf).min(0),
-         "weak_steps": weak.sum(0), "open_steps": (up & (grip < 0)).sum(0), "first_weak_t": first(weak)}
+         "weak_steps": weak.sum(0), "open_steps": (up & (grip < 0)).sum(0), "first_weak_t": first(weak),
+         "first_carried_t": first(up)}
   if quat_TxNx4 is not None:
-    turned = np.abs(tilt_deg(quat_TxNx4) - tilt_deg(np.asarray(quat_TxNx4)[:1])) > tilt
+    turned = np.abs(task.tilt_deg(quat_TxNx4) - task.tilt_deg(np.asarray(quat_TxNx4)[:1])) > tilt
     out["first_tilt_t"] = first(live & turned)
   return out
 
@@ -140,9 +138,7 @@ def main(argv=None) -> int:
   obj_TxNx7 = trace["state"][:, :, env.OBJECT_QPOS]
   per = carried_grip(trace["action"][..., -1], obj_TxNx7[..., 2], length_N, args.lifted, obj_TxNx7[..., 3:],
                      args.tilt)
-  live = np.arange(obj_TxNx7.shape[0])[:, None] < length_N[None, :]
-  carried_N = first(live & (obj_TxNx7[..., 2] - obj_TxNx7[:1, :, 2] > args.lifted))
-  grasp_Nx3 = grasp_in_object(env, trace["state"], carried_N)
+  grasp_Nx3 = grasp_in_object(env, trace["state"], per["first_carried_t"])
   per.update({f"grasp_{a}_m": grasp_Nx3[:, i] for i, a in enumerate("xyz")})
   summary = by_outcome(per, res[0]["success"])
   doc = {"ckpt": args.ckpt, "step": rec["step"], "noise_scale": noise, "episodes": args.episodes,

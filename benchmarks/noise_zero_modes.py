@@ -34,7 +34,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ejax import policy as policy_lib
-from ejax.data import normalize, obs_spec, robomimic_hdf5
+from ejax.data import normalize, obs_spec, robomimic_hdf5, sequence
 
 # Action groups by width: robomimic's 7-D delta (pos 3, axis-angle 3, gripper 1) and the 10-D absolute goal
 # (pos 3, rotation 6-D, gripper 1).
@@ -43,21 +43,19 @@ GROUPS = {7: {"position": slice(0, 3), "rotation": slice(3, 6), "gripper": slice
 
 
 def state_windows(ds, obs_keys, to: int, horizon: int, every: int, max_demos: int):
-  """(S, To, O) observation histories (padded at an episode's start like the dataset) and (S, H, A) the
-  recorded chunks that start with them, every ``every`` steps of the first ``max_demos`` episodes."""
-  obs, act = [], []
-  for e in range(min(ds.num_episodes, max_demos)):
-    ep = ds.episode(e)
-    o_TxO = np.asarray(obs_spec.select({k.removeprefix("obs/"): v for k, v in ep.items()}, obs_keys,
+  """(S, To, O) observation histories and (S, H, A) the recorded chunks that start with them, at every
+  ``every``-th step t of the first ``max_demos`` episodes: the dataset's windows
+  (``ejax.data.sequence.window_table``, edges padded with the episode's first and last steps) whose To-th
+  step is t, every t of an episode included."""
+  ends_E = ds.episode_ends[:max_demos]
+  win_WxH = sequence.window_table(ends_E, horizon, pad_before=to - 1, pad_after=horizon - to)
+  lengths_E = np.diff(np.concatenate([[0], ends_E]))
+  t_W = win_WxH[:, to - 1] - np.repeat(ends_E - lengths_E, lengths_E)  # one window per step, in order
+  win_SxH = win_WxH[t_W % every == 0]
+  obs_TxO = np.asarray(obs_spec.select({k.removeprefix("obs/"): v for k, v in ds.data.items()}, obs_keys,
                                        batch_ndim=1), np.float32)
-    a_TxA = np.asarray(ep["actions"], np.float32)  # the reader's name for the action key it read
-    n = len(o_TxO)
-    for t in range(0, n, every):
-      hist = np.clip(np.arange(t - to + 1, t + 1), 0, n - 1)
-      fut = np.clip(np.arange(t - to + 1, t - to + 1 + horizon), 0, n - 1)
-      obs.append(o_TxO[hist])
-      act.append(a_TxA[fut])
-  return np.stack(obs), np.stack(act)
+  act_TxA = np.asarray(ds.data["actions"], np.float32)  # the reader's name for the action key it read
+  return obs_TxO[win_SxH[:, :to]], act_TxA[win_SxH]
 
 
 def measure(pol, params, obs_SxTxO, demo_SxHxA, samples: int, key, batch: int = 256) -> dict:

@@ -105,14 +105,12 @@ class Square(task.ArmTask):
     off the peg's faces modulo the square's 90 degrees (0: aligned; the ring's 6.75 mm of clearance per side
     at 0 shrinks to 0.12 mm at 45) and its tilt from level (deg)."""
     features = super().trace_features(initial_NxS, qpos_TxNxQ, length_N)
-    qpos = np.asarray(qpos_TxNxQ, np.float64)
-    last_N = np.clip(np.asarray(length_N) - 1, 0, qpos.shape[0] - 1)
-    nut_Nx7 = qpos[last_N, np.arange(qpos.shape[1])][:, NUT_QPOS]
+    nut_Nx7 = task.at_end(np.asarray(qpos_TxNxQ, np.float64), length_N)[:, NUT_QPOS]
     w, x, y, z = nut_Nx7[:, 3:].T
     yaw_deg = np.degrees(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
-    tilt_deg = np.degrees(np.arccos(np.clip(1 - 2 * (x * x + y * y), -1, 1)))
     return {**features, "nut_peg_xy_end_m": np.hypot(*(nut_Nx7[:, :2] - np.array(PEG_POS_3[:2])).T),
-            "nut_yaw_off_end_deg": np.abs((yaw_deg + 45) % 90 - 45), "nut_tilt_end_deg": tilt_deg}
+            "nut_yaw_off_end_deg": np.abs((yaw_deg + 45) % 90 - 45),
+            "nut_tilt_end_deg": task.tilt_deg(nut_Nx7[:, 3:])}
 
 
 def on_peg(nut_pos_3) -> jax.Array:

@@ -164,13 +164,13 @@ class ArmTask:
     t_T = np.arange(qpos.shape[0])
     live_TxN = t_T[:, None] < length_N[None, :]
     obj_TxNx3 = qpos[:, :, cls.OBJECT_QPOS][..., :3]
-    last_N = np.clip(length_N - 1, 0, qpos.shape[0] - 1)
+    end_NxQ = at_end(qpos, length_N)
     rise = np.where(live_TxN, obj_TxNx3[..., 2] - obj_TxNx3[:1, :, 2], -np.inf).max(0)
-    rise_end = obj_TxNx3[last_N, np.arange(qpos.shape[1]), 2] - obj_TxNx3[0, :, 2]
+    rise_end = end_NxQ[:, cls.OBJECT_QPOS][:, 2] - obj_TxNx3[0, :, 2]
     slide = np.where(live_TxN, np.linalg.norm(obj_TxNx3[..., :2] - obj_TxNx3[:1, :, :2], axis=-1), 0).max(0)
     step_TxN = np.abs(np.diff(qpos[:, :, panda.ARM], axis=0)).sum(-1)  # travel into step t + 1
     end_TxN = (t_T[1:, None] < length_N[None, :]) & (t_T[1:, None] >= length_N[None, :] - cls.STILL_STEPS)
-    fingers_Nx2 = qpos[last_N, np.arange(qpos.shape[1])][:, panda.FINGERS]
+    fingers_Nx2 = end_NxQ[:, panda.FINGERS]
     return {"object_rise_m": rise, "object_rise_end_m": rise_end, "object_slide_m": slide,
             "arm_travel_end_rad": np.where(end_TxN, step_TxN, 0).sum(0),
             "finger_gap_end_m": fingers_Nx2[:, 0] - fingers_Nx2[:, 1]}
@@ -332,6 +332,18 @@ class ArmTask:
 
   def object_obs(self, data: mjx.Data, eef_pos_3, eef_mat_3x3) -> jax.Array:
     raise NotImplementedError
+
+
+def at_end(x_TxNx___: np.ndarray, length_N) -> np.ndarray:
+  """Each episode's row at its last live step (t = length - 1) of a recorded (T, N, ...) trace."""
+  x = np.asarray(x_TxNx___)
+  return x[np.clip(np.asarray(length_N) - 1, 0, x.shape[0] - 1), np.arange(x.shape[1])]
+
+
+def tilt_deg(quat_wxyz___x4) -> np.ndarray:
+  """Angle between a body's z axis and the world's, in degrees, from its (..., 4) wxyz quaternions (host)."""
+  q = np.asarray(quat_wxyz___x4, np.float64)
+  return np.degrees(np.arccos(np.clip(1 - 2 * (q[..., 1] ** 2 + q[..., 2] ** 2), -1, 1)))
 
 
 def relative_pose(eef_pos_3, eef_mat_3x3, obj_pos_3, obj_mat_3x3):

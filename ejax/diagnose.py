@@ -10,12 +10,16 @@ writes, for the first checkpoint at the first noise scale of the evaluation (its
     DIR/diagnosis.json     episodes per score band (never scored / partial / close / success), each band's
                            median trace features, and the NUM_LISTED (20) or N worst episodes
     DIR/starts.png         the max-reward histogram; where the env says where its object starts (PushT: the
-                           block), a map of the starts coloured by max reward, the goal marked
+                           block; the arm tasks: the object, seen from above), a map of the starts coloured
+                           by max reward, the goal marked; and the mean max reward per 30-degree bin of the
+                           object's start angle (PushT: the block's; the arm tasks: the object's yaw)
     DIR/worst/rank00_episode0123.mp4 ...   the N lowest-scoring episodes, rendered from the same
                            evaluation's trace (nothing is re-run, so a video is the episode that scored)
 
-An env opts into the map with ``start_positions(init_states_NxS) -> (N, 2)``, ``workspace`` ((lo, hi)
-of both axes) and optionally ``goal_position`` (x, y); ``initial_state_names`` names the table's columns;
+An env opts into the map with ``start_positions(init_states_NxS) -> (N, 2)``, optionally ``workspace``
+((lo, hi) of both axes, drawn to scale; else the starts' own extent), ``goal_position`` (x, y) and
+``map_y_down`` (image rows, as PushT renders); into the angle panel with ``start_angles(init_states_NxS)
+-> (N,)`` radians; ``initial_state_names`` names the table's columns;
 ``trace_features(initial_NxS, states_TxNxS, length_N) -> {name: (N,)}`` adds columns read from the trace.
 """
 
@@ -88,14 +92,27 @@ def write_table(path: pathlib.Path, env, seeds_N: np.ndarray, init_NxS: np.ndarr
   return path
 
 
+def by_angle(angles_N, score_N, bins: int = 12) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+  """(bin edges in degrees (bins + 1,), mean score per bin (NaN where empty), episodes per bin) of angles
+  taken modulo 360 degrees, bins of 360 / ``bins`` from 0."""
+  deg_N = np.mod(np.degrees(np.asarray(angles_N, np.float64)), 360.0)
+  edges = np.linspace(0.0, 360.0, bins + 1)
+  idx = np.minimum((deg_N / (360.0 / bins)).astype(int), bins - 1)
+  count = np.bincount(idx, minlength=bins)
+  total = np.bincount(idx, weights=np.asarray(score_N, np.float64), minlength=bins)
+  with np.errstate(invalid="ignore", divide="ignore"):
+    return edges, np.where(count > 0, total / np.maximum(count, 1), np.nan), count
+
+
 def plot_starts(path: pathlib.Path, env, init_NxS: np.ndarray, results: Mapping[str, np.ndarray],
                 caption: str) -> pathlib.Path:
   import matplotlib
   matplotlib.use("Agg")
   import matplotlib.pyplot as plt
   mr = np.asarray(results["max_reward"], np.float64)
-  has_map = hasattr(env, "start_positions")
-  fig, axes = plt.subplots(1, 2 if has_map else 1, figsize=(11 if has_map else 5.5, 4.6), squeeze=False)
+  has_map, has_angle = hasattr(env, "start_positions"), hasattr(env, "start_angles")
+  panels = 1 + has_map + has_angle
+  fig, axes = plt.subplots(1, panels, figsize=(5.5 * panels, 4.6), squeeze=False)
   ax = axes[0, 0]
   ax.hist(mr, bins=np.linspace(0, 1, 21), color="#8fb3d9", edgecolor="#2c5d8f")
   ax.set_xlabel("max reward of the episode")
@@ -104,17 +121,37 @@ def plot_starts(path: pathlib.Path, env, init_NxS: np.ndarray, results: Mapping[
   if has_map:
     ax = axes[0, 1]
     xy_Nx2 = np.asarray(env.start_positions(init_NxS))
-    lo, hi = getattr(env, "workspace", (float(xy_Nx2.min()), float(xy_Nx2.max())))
     sc = ax.scatter(xy_Nx2[:, 0], xy_Nx2[:, 1], c=mr, cmap="RdYlGn", vmin=0, vmax=1, s=10)
     goal = getattr(env, "goal_position", None)
     if goal is not None:
       ax.plot(*goal, marker="x", color="k", ms=10, mew=2, label="goal")
       ax.legend(loc="upper right", fontsize=8)
-    ax.set_xlim(lo, hi)
-    ax.set_ylim(hi, lo)  # image rows: y down, as the env renders
-    ax.set_aspect("equal")
+    workspace = getattr(env, "workspace", None)
+    if workspace is not None:
+      lo, hi = workspace
+      ax.set_xlim(lo, hi)
+      ax.set_ylim(lo, hi)
+      ax.set_aspect("equal")
+    else:
+      ax.set_xlabel("x (m)")
+      ax.set_ylabel("y (m)")
+    if getattr(env, "map_y_down", False):
+      ax.invert_yaxis()
     ax.set_title("where the object starts, coloured by max reward", fontsize=9)
     fig.colorbar(sc, ax=ax, fraction=0.046)
+  if has_angle:
+    ax = axes[0, panels - 1]
+    edges, mean, count = by_angle(env.start_angles(init_NxS), mr)
+    ax.bar(edges[:-1], np.nan_to_num(mean), width=np.diff(edges), align="edge", color="#8fb3d9",
+           edgecolor="#2c5d8f")
+    for lo, m, c in zip(edges[:-1], mean, count):
+      if c:
+        ax.text(lo + 15, min(m, 0.93) + 0.02, str(c), ha="center", fontsize=7)
+    ax.set_xticks(edges[::3])
+    ax.set_ylim(0, 1.05)
+    ax.set_xlabel("object's start angle (degrees; episodes per bin above the bars)")
+    ax.set_ylabel("mean max reward")
+    ax.set_title("score by start angle", fontsize=9)
   fig.suptitle(caption, fontsize=8)
   fig.tight_layout()
   fig.savefig(path, dpi=110)

@@ -115,3 +115,29 @@ def test_square_trace_features_say_where_the_nut_ends_against_the_peg():
   np.testing.assert_allclose(f["nut_yaw_off_end_deg"], [10.0, 0.0], atol=1e-9)
   np.testing.assert_allclose(f["nut_tilt_end_deg"], [0.0, 20.0], atol=1e-9)
   assert "object_rise_end_m" in f  # and the arm tasks' columns
+
+
+def test_score_by_start_angle_by_hand():
+  # 30-degree bins from 0, angles modulo 360: -10 degrees falls in the last bin, 365 in the first
+  angles = np.radians([5.0, 25.0, 40.0, -10.0, 365.0])
+  edges, mean, count = diagnose.by_angle(angles, np.array([1.0, 0.0, 0.5, 1.0, 0.0]))
+  assert edges[0] == 0 and edges[-1] == 360 and len(edges) == 13
+  assert list(count) == [3, 1] + [0] * 9 + [1]
+  np.testing.assert_allclose(mean[[0, 1, 11]], [1 / 3, 0.5, 1.0])
+  assert np.isnan(mean[2:11]).all()
+
+
+def test_arm_task_starts_map_the_object_from_above(tmp_path):
+  from envs.robomimic import can
+  env = can.Can()
+  init = np.zeros((2, 10), np.float32)
+  init[1, 7:10] = [0.05, -0.02, 1.0]
+  # Can's initial state is an offset within bin 1; the map is the world x, y the object is placed at
+  moved = (can.BIN1_2[0] + 0.05, can.BIN1_2[1] - 0.02)
+  np.testing.assert_allclose(env.start_positions(init), [can.BIN1_2, moved], atol=1e-6)
+  np.testing.assert_array_equal(env.start_angles(init), [0.0, 1.0])
+  init = env.initial_states(6)
+  results = {"max_reward": RESULTS["success"], "success": RESULTS["success"], "length": RESULTS["length"]}
+  diagnose.write(tmp_path, env, np.arange(100000, 100006), init, results, None, 0, caption="test")
+  img = cv2.imread(str(tmp_path / "starts.png"))
+  assert img is not None and img.shape[1] > 2.5 * img.shape[0]  # histogram, map and angle panel in a row

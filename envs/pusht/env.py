@@ -76,11 +76,17 @@ class PushT:
   initial_state_names = ("agent_x", "agent_y", "block_x", "block_y", "block_angle")
   workspace = (0.0, 512.0)
   goal_position = geometry.GOAL_POSE[:2]
+  map_y_down = True  # image rows, as the env renders
 
   @staticmethod
   def start_positions(init_states_Nx5) -> np.ndarray:
     """Where the block starts, (N, 2) px."""
     return np.asarray(init_states_Nx5)[:, 2:4]
+
+  @staticmethod
+  def start_angles(init_states_Nx5) -> np.ndarray:
+    """The block's start angle, (N,) rad."""
+    return np.asarray(init_states_Nx5)[:, 4]
 
   @staticmethod
   def trace_features(initial_Nx5, states_TxNx5, length_N) -> dict[str, np.ndarray]:

@@ -150,6 +150,17 @@ class ArmTask:
   def initial_state_names(self) -> tuple[str, ...]:
     return tuple(f"arm_noise_{i}" for i in range(7)) + ("object_x", "object_y", "object_yaw")
 
+  def start_positions(self, init_NxS) -> np.ndarray:
+    """Where the object starts on the table, (N, 2) world x, y in m (``initial_qpos``'s placement: Can's
+    initial state is an offset within its bin). For ``ejax.diagnose``'s map."""
+    qpos_NxQ = jax.vmap(self.initial_qpos)(jnp.asarray(init_NxS, jnp.float32))
+    return np.asarray(qpos_NxQ[:, self.OBJECT_QPOS][:, :2], np.float64)
+
+  @staticmethod
+  def start_angles(init_NxS) -> np.ndarray:
+    """The object's start yaw, (N,) rad (about the world z axis)."""
+    return np.asarray(init_NxS)[:, 9]
+
   @classmethod
   def trace_features(cls, initial_NxS, qpos_TxNxQ, length_N) -> dict[str, np.ndarray]:
     """What each recorded episode did (host side, over its steps until done), measured from where things

@@ -18,6 +18,13 @@ of the worst episodes), recorded in the same graph as its scores.
 
 Episodes are split over every device (``ejax.sharding``: initial states on the ``data`` axis, params
 replicated; counts padded to a multiple of the device count, the padding's results dropped).
+
+The same call gives the same results bit for bit. Another episode count gives each episode the same start
+and, with one chunk per re-plan, the same noise (``draw_noise``'s batch is its leading axis; the arm tasks'
+CPU chunks of ``EPISODE_CHUNK_CPU`` episodes each draw from their own key), but not always the same
+floating point: a batch's matrix products and contact solves can round differently, and contacts grow the
+difference (``benchmarks/episode_layout.py``). To look at one episode of an evaluation, record it in that
+evaluation (``--diagnose``) rather than re-running its seed alone.
 """
 
 from __future__ import annotations

@@ -323,3 +323,28 @@ def test_gripper_while_carried_by_hand():
   got = grip.grasp_in_object(env, np.stack([q, q])[:, None], np.array([1]))
   np.testing.assert_allclose(got[0], [eef[1] - 0.1, -eef[0], eef[2] - 0.83], atol=1e-9)
   assert np.isnan(grip.grasp_in_object(env, q[None, None], np.array([-1]))).all()
+
+
+def test_episode_layout_compares_each_episode_across_batch_sizes(capsys):
+  layout = script("episode_layout")
+  # 3 episodes alone and as the first 3 of 4, 2 steps of a 2-D state: episode 0 identical; 1 off by 1e-4 from
+  # step 1 (under the tolerance), its score by 1e-6; 2's first action off by 0.5 and its state by 0.2 at step
+  # 1, its success flipped
+  st_s = np.zeros((2, 3, 2))
+  st_l = np.zeros((2, 4, 2))
+  st_l[1, 1, 0], st_l[1, 2, 1] = 1e-4, 0.2
+  act_s, act_l = np.zeros((2, 3, 2)), np.zeros((2, 4, 2))
+  act_l[0, 2, 1] = 0.5
+  res_s = {"success": np.array([1.0, 0.0, 1.0]), "max_reward": np.array([0.9, 0.5, 1.0])}
+  res_l = {"success": np.array([1.0, 0.0, 0.0, 1.0]), "max_reward": np.array([0.9, 0.5 + 1e-6, 0.7, 1.0])}
+  rows = layout.compare((res_s, {"state": st_s, "action": act_s}), (res_l, {"state": st_l, "action": act_l}),
+                        tol=1e-3)
+  assert [r["results_equal"] for r in rows] == [True, False, False]
+  assert [r["first_diverged_t"] for r in rows] == [-1, -1, 1]
+  np.testing.assert_allclose([r["state_diff_max"] for r in rows], [0, 1e-4, 0.2])
+  np.testing.assert_allclose([r["first_action_diff"] for r in rows], [0, 0, 0.5])
+  t = layout.totals(rows)
+  assert (t["episodes"], t["results_equal"], t["success_flips"], t["diverged"]) == (3, 1, 1, 1)
+  np.testing.assert_allclose([t["results_diff"]["max_reward"], t["results_diff"]["success"]], [0.3, 1.0])
+  assert layout.main(["--ckpt", "nowhere", "--small", "10", "--large", "10", "--out", "x.json"]) == 2
+  assert "need 0 < --small < --large" in capsys.readouterr().err

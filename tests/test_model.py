@@ -171,3 +171,15 @@ def test_one_draw_per_chunk_broadcasts_over_the_steps(head, conditioning):
   if conditioning == "adaln" and head == "energy":
     flops = {n.shape[2]: apply.lower(n).cost_analysis()["flops"] for n in (noise, repeated)}
     assert flops[1] < 0.8 * flops[16], flops
+
+
+@pytest.mark.parametrize("noise_per_step", [True, False])
+def test_an_episodes_noise_does_not_depend_on_the_batch_beside_it(noise_per_step):
+  """One chunk per re-plan: episode b's draw is the same whether 10 or 100 episodes are evaluated together
+  (counter-based random bits, the batch the leading non-trivial axis), so an evaluation's first episodes see
+  the same noise at any episode count (benchmarks/episode_layout.py measures the rest: floating point)."""
+  net = tiny_net(noise_per_step=noise_per_step)
+  for dist in ("uniform_half", "normal"):
+    few = policy_net.draw_noise(net, jax.random.key(3), 1, 10, dist)
+    many = policy_net.draw_noise(net, jax.random.key(3), 1, 100, dist)
+    np.testing.assert_array_equal(few, many[:, :10])

@@ -17,9 +17,9 @@ writes, for the first checkpoint at the first noise scale of the evaluation (its
                            evaluation's trace (nothing is re-run, so a video is the episode that scored)
 
 An env opts into the map with ``start_positions(init_states_NxS) -> (N, 2)``, optionally ``workspace``
-((lo, hi) of both axes, drawn to scale; else the starts' own extent), ``goal_position`` (x, y) and
-``map_y_down`` (image rows, as PushT renders); into the angle panel with ``start_angles(init_states_NxS)
--> (N,)`` radians; ``initial_state_names`` names the table's columns;
+((lo, hi) of both axes, drawn to scale; else the starts' own extent), ``goal_position`` (x, y),
+``map_units`` (the axes' label) and ``map_y_down`` (image rows, as PushT renders); into the angle panel
+with ``start_angles(init_states_NxS) -> (N,)`` radians; ``initial_state_names`` names the table's columns;
 ``trace_features(initial_NxS, states_TxNxS, length_N) -> {name: (N,)}`` adds columns read from the trace.
 """
 
@@ -100,8 +100,7 @@ def by_angle(angles_N, score_N, bins: int = 12) -> tuple[np.ndarray, np.ndarray,
   idx = np.minimum((deg_N / (360.0 / bins)).astype(int), bins - 1)
   count = np.bincount(idx, minlength=bins)
   total = np.bincount(idx, weights=np.asarray(score_N, np.float64), minlength=bins)
-  with np.errstate(invalid="ignore", divide="ignore"):
-    return edges, np.where(count > 0, total / np.maximum(count, 1), np.nan), count
+  return edges, np.where(count > 0, total / np.maximum(count, 1), np.nan), count
 
 
 def plot_starts(path: pathlib.Path, env, init_NxS: np.ndarray, results: Mapping[str, np.ndarray],
@@ -132,9 +131,10 @@ def plot_starts(path: pathlib.Path, env, init_NxS: np.ndarray, results: Mapping[
       ax.set_xlim(lo, hi)
       ax.set_ylim(lo, hi)
       ax.set_aspect("equal")
-    else:
-      ax.set_xlabel("x (m)")
-      ax.set_ylabel("y (m)")
+    units = getattr(env, "map_units", None)
+    if units:
+      ax.set_xlabel(f"x ({units})")
+      ax.set_ylabel(f"y ({units})")
     if getattr(env, "map_y_down", False):
       ax.invert_yaxis()
     ax.set_title("where the object starts, coloured by max reward", fontsize=9)

@@ -77,6 +77,7 @@ class PushT:
   workspace = (0.0, 512.0)
   goal_position = geometry.GOAL_POSE[:2]
   map_y_down = True  # image rows, as the env renders
+  map_units = "px"
 
   @staticmethod
   def start_positions(init_states_Nx5) -> np.ndarray:

@@ -150,6 +150,8 @@ class ArmTask:
   def initial_state_names(self) -> tuple[str, ...]:
     return tuple(f"arm_noise_{i}" for i in range(7)) + ("object_x", "object_y", "object_yaw")
 
+  map_units = "m"
+
   def start_positions(self, init_NxS) -> np.ndarray:
     """Where the object starts on the table, (N, 2) world x, y in m (``initial_qpos``'s placement: Can's
     initial state is an offset within its bin). For ``ejax.diagnose``'s map."""

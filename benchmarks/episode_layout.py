@@ -30,7 +30,6 @@ import pathlib
 import sys
 
 import jax
-import ml_collections
 import numpy as np
 
 
@@ -38,21 +37,19 @@ def compare(small: tuple[dict, dict], large: tuple[dict, dict], tol: float) -> l
   """Per episode of the small batch: its (results, trace) against the first episodes of the large one's.
   Traces are ``ejax.evaluate``'s (``state``: (T, N, D), ``action``: (T, N, A))."""
   (res_s, tr_s), (res_l, tr_l) = small, large
-  n = tr_s["state"].shape[1]
-  d_TxN = np.abs(tr_s["state"] - tr_l["state"][:, :n]).reshape(tr_s["state"].shape[0], n, -1).max(-1)
+  t, n = tr_s["state"].shape[:2]
+  d_TxN = np.abs(tr_s["state"] - tr_l["state"][:, :n]).reshape(t, n, -1).max(-1)
   a_N = np.abs(tr_s["action"][0] - tr_l["action"][0, :n]).max(-1)
-  over = d_TxN > tol
-  rows = []
-  for i in range(n):
-    rows.append({
-        "episode": i,
-        "results_equal": all(np.array_equal(res_s[k][i], res_l[k][i]) for k in res_s),
-        "results_diff": {k: float(np.abs(np.asarray(res_s[k][i], np.float64) - res_l[k][i]).max())
-                         for k in res_s},
-        "success_small": float(res_s["success"][i]), "success_large": float(res_l["success"][i]),
-        "first_action_diff": float(a_N[i]), "state_diff_max": float(d_TxN[:, i].max()),
-        "first_diverged_t": int(over[:, i].argmax()) if over[:, i].any() else -1})
-  return rows
+  over_TxN = d_TxN > tol
+  diverged_N = np.where(over_TxN.any(0), over_TxN.argmax(0), -1)
+  diff = {k: np.abs(np.asarray(v, np.float64) - res_l[k][:n]).reshape(n, -1).max(-1)
+          for k, v in res_s.items()}
+  equal_N = np.all([d == 0 for d in diff.values()], axis=0)  # NaN on either side: not equal
+  return [{"episode": i, "results_equal": bool(equal_N[i]),
+           "results_diff": {k: float(v[i]) for k, v in diff.items()},
+           "success_small": float(res_s["success"][i]), "success_large": float(res_l["success"][i]),
+           "first_action_diff": float(a_N[i]), "state_diff_max": float(d_TxN[:, i].max()),
+           "first_diverged_t": int(diverged_N[i])} for i in range(n)]
 
 
 def totals(rows: list[dict]) -> dict:
@@ -66,7 +63,6 @@ def totals(rows: list[dict]) -> dict:
 
 def main(argv=None) -> int:
   from ejax import evaluate, report
-  from ejax import policy as policy_lib
   argv = sys.argv[1:] if argv is None else argv
   ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
   ap.add_argument("--ckpt", required=True)
@@ -81,11 +77,8 @@ def main(argv=None) -> int:
   if not 0 < args.small < args.large:
     print(f"error: need 0 < --small < --large, got {args.small} and {args.large}", file=sys.stderr)
     return 2
-  pol, params, rec = policy_lib.load(args.ckpt)
-  cfg = ml_collections.ConfigDict(rec["config"])
-  max_steps = args.max_steps or cfg.eval.max_steps
-  cfg.eval.max_steps = max_steps
-  env = evaluate.make_env(cfg)
+  pol, params, rec, env = evaluate.load_run(args.ckpt, args.max_steps)
+  max_steps = args.max_steps or rec["config"]["eval"]["max_steps"]
   noise = pol.noise_scale if args.noise_scale is None else args.noise_scale
   runs = []
   for n in (args.small, args.large):

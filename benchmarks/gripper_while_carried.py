@@ -32,7 +32,6 @@ import pathlib
 import sys
 
 import jax
-import ml_collections
 import numpy as np
 
 from envs.robomimic import task
@@ -112,7 +111,6 @@ def grasp_in_object(env, qpos_TxNxQ, first_carried_N) -> np.ndarray:
 
 def main(argv=None) -> int:
   from ejax import evaluate, record
-  from ejax import policy as policy_lib
   ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
   ap.add_argument("--ckpt", required=True)
   ap.add_argument("--episodes", type=int, default=100)
@@ -123,10 +121,7 @@ def main(argv=None) -> int:
   ap.add_argument("--tilt", type=float, default=30.0, help="degrees of tilt that count as turned")
   ap.add_argument("--out", type=pathlib.Path, required=True)
   args = ap.parse_args(argv)
-  pol, params, rec = policy_lib.load(args.ckpt)
-  cfg = ml_collections.ConfigDict(rec["config"])
-  cfg.eval.max_steps = args.max_steps
-  env = evaluate.make_env(cfg)
+  pol, params, rec, env = evaluate.load_run(args.ckpt, args.max_steps)
   if not hasattr(env, "OBJECT_QPOS"):
     print(f"error: {type(env).__name__} is not an arm task (envs/robomimic)", file=sys.stderr)
     return 2
@@ -134,19 +129,20 @@ def main(argv=None) -> int:
   res, trace, timing = evaluate.evaluate_params(
       pol, env, jax.tree.map(lambda x: x[None], params), args.episodes, jax.random.PRNGKey(0), args.max_steps,
       args.seed_start, record=args.episodes, noise_scale_K=[noise])
+  res = res[0]
   length_N = record.episode_lengths(trace["done"])
   obj_TxNx7 = trace["state"][:, :, env.OBJECT_QPOS]
   per = carried_grip(trace["action"][..., -1], obj_TxNx7[..., 2], length_N, args.lifted, obj_TxNx7[..., 3:],
                      args.tilt)
   grasp_Nx3 = grasp_in_object(env, trace["state"], per["first_carried_t"])
   per.update({f"grasp_{a}_m": grasp_Nx3[:, i] for i, a in enumerate("xyz")})
-  summary = by_outcome(per, res[0]["success"])
+  summary = by_outcome(per, res["success"])
   doc = {"ckpt": args.ckpt, "step": rec["step"], "noise_scale": noise, "episodes": args.episodes,
          "max_steps": args.max_steps, "seed_start": args.seed_start, "lifted_m": args.lifted,
          "tilt_deg": args.tilt,
-         "success": float(np.mean(res[0]["success"])), "by_outcome": summary, **timing,
+         "success": float(np.mean(res["success"])), "by_outcome": summary, **timing,
          "per_episode": {k: [float(x) if np.isfinite(x) else None for x in v] for k, v in per.items()}
-         | {"success": [float(x) for x in res[0]["success"]]}}
+         | {"success": [float(x) for x in res["success"]]}}
   args.out.write_text(json.dumps(doc, indent=1))
   print(json.dumps({"success_rate": doc["success"], **summary}, indent=1))
   return 0

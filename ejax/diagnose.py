@@ -144,9 +144,9 @@ def plot_starts(path: pathlib.Path, env, init_NxS: np.ndarray, results: Mapping[
     edges, mean, count = by_angle(env.start_angles(init_NxS), mr)
     ax.bar(edges[:-1], np.nan_to_num(mean), width=np.diff(edges), align="edge", color="#8fb3d9",
            edgecolor="#2c5d8f")
-    for lo, m, c in zip(edges[:-1], mean, count):
+    for mid, m, c in zip((edges[:-1] + edges[1:]) / 2, mean, count):
       if c:
-        ax.text(lo + 15, min(m, 0.93) + 0.02, str(c), ha="center", fontsize=7)
+        ax.text(mid, min(m, 0.93) + 0.02, str(c), ha="center", fontsize=7)
     ax.set_xticks(edges[::3])
     ax.set_ylim(0, 1.05)
     ax.set_xlabel("object's start angle (degrees; episodes per bin above the bars)")

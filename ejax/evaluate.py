@@ -243,6 +243,17 @@ def evaluate_params(pol: policy_lib.Policy, env, params_stack, num_episodes: int
   return per_variant, trace, {"compile_s": t1 - t0, "run_s": t2 - t1}
 
 
+def load_run(workdir, max_steps: int | None = None):
+  """A run directory's latest checkpoint as (policy, params, checkpoint record, env), the env built for
+  ``max_steps`` (default: the run's ``eval.max_steps``): what the analysis scripts in ``benchmarks/``
+  evaluate."""
+  import ml_collections
+  pol, params, rec = policy_lib.load(workdir)
+  cfg = ml_collections.ConfigDict(rec["config"])
+  cfg.eval.max_steps = max_steps or cfg.eval.max_steps
+  return pol, params, rec, make_env(cfg)
+
+
 def place(init_Nx5: np.ndarray, params, mesh: jax.sharding.Mesh):
   """-> (initial states padded and split over ``data``, params on ``mesh``). Params already on the mesh
   (a training state's, replicated or FSDP-sharded) stay as they are; others are replicated."""

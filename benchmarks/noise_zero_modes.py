@@ -119,7 +119,7 @@ def main(argv=None) -> int:
     pol, params, record = policy_lib.load(ckpt)
     data = record["config"]["data"]
     path = args.hdf5[i] if args.hdf5 else data["path"]
-    ds = robomimic_hdf5.read(path, [s.split("[")[0] for s in data["obs_keys"]], action_key=data["action_key"],
+    ds = robomimic_hdf5.read(path, obs_spec.names(data["obs_keys"]), action_key=data["action_key"],
                              filter_key=data["filter_key"] or None)
     obs, demo = state_windows(ds, pol.obs_keys, pol.obs_horizon, pol.horizon, args.every, args.demos)
     t0 = time.time()

@@ -348,3 +348,44 @@ def test_episode_layout_compares_each_episode_across_batch_sizes(capsys):
   np.testing.assert_allclose([t["results_diff"]["max_reward"], t["results_diff"]["success"]], [0.3, 1.0])
   assert layout.main(["--ckpt", "nowhere", "--small", "10", "--large", "10", "--out", "x.json"]) == 2
   assert "need 0 < --small < --large" in capsys.readouterr().err
+
+
+def test_quat_sign_counts_flips_and_a_policy_that_reads_rot6d_is_unmoved():
+  import dataclasses
+
+  import jax.numpy as jnp
+
+  from ejax.data import obs_spec
+  qs = script("quat_sign")
+  # two episodes (ends 3, 5): a flip inside episode 0 (t 1 -> 2) and one across the boundary (t 2 -> 3),
+  # which must not count: 1 of the 3 in-episode pairs
+  q_Tx4 = np.array([[0, 1, 0, 0.01], [0, 1, 0, 0.02], [0, -1, 0, 0.01], [0, 1, 0, 0.0], [0, 1, 0, 0.01]])
+  f = qs.flips(q_Tx4, np.array([3, 5]))
+  assert f["flip_frac"] == pytest.approx(1 / 3) and f["abs_w_median"] == 0.01
+  spec = obs_spec.parse("object[3:7]")
+  raw = {"object": np.arange(2 * 2 * 8, dtype=np.float32).reshape(2, 2, 8)}  # (S 2, To 2, F 8)
+  neg = qs.negated(raw, spec, slice(-1, None))
+  np.testing.assert_array_equal(neg["object"][:, 1, 3:7], -raw["object"][:, 1, 3:7])
+  np.testing.assert_array_equal(neg["object"][:, 0], raw["object"][:, 0])
+  np.testing.assert_array_equal(neg["object"][:, 1, [0, 1, 2, 7]], raw["object"][:, 1, [0, 1, 2, 7]])
+  assert raw["object"][0, 1, 3] == 11  # the input is not changed in place
+
+  @dataclasses.dataclass(frozen=True)
+  class Fake:  # the chunk is the last observation's first feature, repeated: H 2, Ta 1, To 2, 1-D actions
+    obs_keys: tuple
+    noise_scale: float = 0.0
+    obs_horizon: int = 2
+    n_action_steps: int = 1
+    stats = {"action": {"scale": jnp.ones(1), "offset": jnp.zeros(1)}}
+
+    def sample_chunk(self, params, obs_BxTxO, key, num_samples=1):
+      return jnp.broadcast_to(obs_BxTxO[None, :, -1:, :1], (num_samples, obs_BxTxO.shape[0], 2, 1))
+
+  q = np.array([0.6, 0.0, 0.0, 0.8], np.float32)
+  raw = {"q": np.broadcast_to(q, (3, 2, 4)).copy()}
+  demo = np.zeros((3, 2, 1), np.float32)
+  raw_reader = qs.sensitivity(Fake(("q",)), None, raw, demo, [obs_spec.parse("q")])
+  assert raw_reader["q"]["negate_last"]["median"] == pytest.approx(1.2)  # x: 0.6 -> -0.6
+  assert raw_reader["policy_vs_demo"]["median"] == pytest.approx(0.6)
+  rot6d_reader = qs.sensitivity(Fake(("rot6d(q)",)), None, raw, demo, [obs_spec.parse("q")])
+  assert rot6d_reader["q"]["negate_all"]["median"] == 0.0 and rot6d_reader["q"]["negate_last"]["p90"] == 0.0

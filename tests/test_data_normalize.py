@@ -105,3 +105,30 @@ def test_select_errors():
     obs_spec.select(obs, ("state[7:9]",))
   with pytest.raises(ValueError, match="batch shape"):
     obs_spec.select({"a": np.zeros((2, 3)), "b": np.zeros((3, 3))}, ("a", "b"))
+
+
+def test_rot6d_spec_is_the_rotation_matrix_and_sign_free():
+  """rot6d(name[a:b]) turns an (x, y, z, w) quaternion into its rotation matrix's first two rows: by hand for
+  a half turn about x (robosuite's gripper pointing down: w = 0, where w >= 0 canonicalisation flips signs),
+  the same for q and -q, numpy and jit alike; bad widths and names raise."""
+  assert obs_spec.parse("rot6d(object[10:14])") == obs_spec.Spec("object", 10, 14, "rot6d")
+  assert str(obs_spec.parse(" rot6d( eef_quat ) ")) == "rot6d(eef_quat)"
+  eps = 1e-3  # just past w = 0 on either side: the recorded quaternions differ in every sign
+  q_Nx4 = np.array([[1.0, 0, 0, eps], [-1.0, 0, 0, eps], [0, 0, np.sin(np.pi / 8), np.cos(np.pi / 8)]],
+                   np.float32)
+  obs = {"eef_quat": q_Nx4, "pos": np.arange(6, dtype=np.float32).reshape(3, 2)}
+  out = obs_spec.select(obs, ("pos[1:2]", "rot6d(eef_quat)"))
+  assert out.shape == (3, 7) and obs_spec.dims(("rot6d(eef_quat)",), {"eef_quat": (4,)}) == [6]
+  np.testing.assert_allclose(out[0, 1:], [1, 0, 0, 0, -1, -2 * eps], atol=1e-5)  # about diag(1, -1, -1)
+  np.testing.assert_allclose(out[1, 1:], [1, 0, 0, 0, -1, 2 * eps], atol=1e-5)  # 2 eps apart, q's by ~2
+  c = np.cos(np.pi / 4)  # a 45-degree yaw: rows (c, -s, 0), (s, c, 0)
+  np.testing.assert_allclose(out[2, 1:], [c, -c, 0, c, c, 0], atol=1e-6)
+  flipped = obs_spec.select({"eef_quat": -q_Nx4}, ("rot6d(eef_quat)",))
+  np.testing.assert_allclose(flipped, out[:, 1:], atol=1e-6)
+  jitted = jax.jit(lambda o: obs_spec.select(o, ("rot6d(eef_quat)",)))({"eef_quat": jnp.asarray(q_Nx4)})
+  np.testing.assert_allclose(np.asarray(jitted), out[:, 1:], atol=1e-6)
+  with pytest.raises(ValueError, match="rot6d takes 4 features, the slice selects 2"):
+    obs_spec.select(obs, ("rot6d(eef_quat[0:2])",))
+  with pytest.raises(ValueError, match="unknown transform 'euler'"):
+    obs_spec.parse("euler(eef_quat)")
+  assert obs_spec.names(("rot6d(object[3:7])", "object[0:3]")) == ["object"]

@@ -4,6 +4,16 @@ A spec is "name" or "name[a:b]"; e.g. ``("keypoint", "state[0:2]")`` for PushT g
 9 keypoints flattened in memory order (x0, y0, x1, y1, ...) then the agent's x, y, which is Diffusion
 Policy's low-dim observation.
 
+A spec may wrap that in a feature transform, "fn(name)" or "fn(name[a:b])". One so far:
+
+  ``rot6d``  a 4-wide (x, y, z, w) unit quaternion (robomimic's and robosuite's order) -> the first two rows
+             of its rotation matrix, 6 numbers (``envs.robomimic.osc.mat_to_rot6d``'s convention). q and -q
+             are one rotation, and robosuite's quaternions are made unique by w >= 0, which flips a
+             quaternion's sign whenever w crosses 0: for a gripper pointing down and an upright object, w
+             is near 0 all the time (``benchmarks/quat_sign.py``), and an object's yaw quaternion jumps at
+             180 degrees. The matrix is the same for q and -q and continuous in the rotation (Zhou et al.
+             2019, "On the continuity of rotation representations").
+
 Design: the caller says how many leading axes are batch axes (``batch_ndim``); everything after them is
 one step's features, flattened in C order, and the slice applies to that flat feature axis. So the same
 specs serve the dataset (arrays (T, ...), batch_ndim=1) and a batched env (obs["keypoint"] (B, 9, 2),
@@ -20,6 +30,19 @@ import jax.numpy as jnp
 import numpy as np
 
 _SPEC_RE = re.compile(r"^\s*([A-Za-z0-9_./-]+)\s*(?:\[\s*(-?\d*)\s*:\s*(-?\d*)\s*\])?\s*$")
+_FN_RE = re.compile(r"^\s*([a-z0-9_]+)\s*\((.*)\)\s*$")
+
+
+def _rot6d_from_quat_xyzw(q, xp):
+  """(..., 4) x, y, z, w -> (..., 6): rows 0 and 1 of the rotation matrix (normalised first)."""
+  q = q / xp.maximum(xp.linalg.norm(q, axis=-1, keepdims=True), 1e-12)
+  x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+  return xp.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w),
+                   2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], axis=-1)
+
+
+# name -> (input width, output width, fn(x (..., in), xp) -> (..., out))
+TRANSFORMS = {"rot6d": (4, 6, _rot6d_from_quat_xyzw)}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -27,6 +50,7 @@ class Spec:
   name: str
   start: int | None = None
   stop: int | None = None
+  transform: str | None = None
 
   @property
   def feature_slice(self) -> slice:
@@ -34,18 +58,28 @@ class Spec:
 
   def __str__(self) -> str:
     if self.start is None and self.stop is None:
-      return self.name
-    return f"{self.name}[{'' if self.start is None else self.start}:{'' if self.stop is None else self.stop}]"
+      inner = self.name
+    else:
+      a, b = ("" if x is None else x for x in (self.start, self.stop))
+      inner = f"{self.name}[{a}:{b}]"
+    return f"{self.transform}({inner})" if self.transform else inner
 
 
 def parse(spec: str | Spec) -> Spec:
   if isinstance(spec, Spec):
     return spec
-  m = _SPEC_RE.match(spec)
+  transform, inner = None, spec
+  f = _FN_RE.match(spec)
+  if f:
+    transform, inner = f.groups()
+    if transform not in TRANSFORMS:
+      raise ValueError(f"observation spec {spec!r}: unknown transform {transform!r}; "
+                       f"have {sorted(TRANSFORMS)}")
+  m = _SPEC_RE.match(inner)
   if not m:
-    raise ValueError(f"observation spec {spec!r} is not 'name' or 'name[a:b]'")
+    raise ValueError(f"observation spec {spec!r} is not 'name', 'name[a:b]' or 'fn(name[a:b])'")
   name, a, b = m.groups()
-  return Spec(name, int(a) if a else None, int(b) if b else None)
+  return Spec(name, int(a) if a else None, int(b) if b else None, transform)
 
 
 def parse_all(specs: Sequence[str | Spec]) -> tuple[Spec, ...]:
@@ -73,6 +107,12 @@ def dims(specs: Sequence[str | Spec], feature_shapes: Mapping[str, tuple[int, ..
     if n == 0:
       raise ValueError(f"spec '{s}' selects no features from '{s.name}' of per-step shape "
                        f"{tuple(feature_shapes[s.name])}")
+    if s.transform:
+      n_in, n_out, _ = TRANSFORMS[s.transform]
+      if n != n_in:
+        raise ValueError(f"spec '{s}': {s.transform} takes {n_in} features, the slice selects {n} of "
+                         f"'{s.name}' (per-step shape {tuple(feature_shapes[s.name])})")
+      n = n_out
     out.append(n)
   return out
 
@@ -96,7 +136,10 @@ def select(obs: Mapping[str, object], specs: Sequence[str | Spec], batch_ndim: i
     if batch is not None and b != batch:
       raise ValueError(f"'{s.name}' has batch shape {b}, other keys have {batch}")
     batch = b
-    parts.append(x.reshape(b + (-1,))[..., s.feature_slice])
+    part = x.reshape(b + (-1,))[..., s.feature_slice]
+    if s.transform:
+      part = TRANSFORMS[s.transform][2](part, np if isinstance(part, np.ndarray) else jnp)
+    parts.append(part)
   if all(isinstance(p, np.ndarray) for p in parts):
     return np.concatenate(parts, axis=-1)
   return jnp.concatenate([jnp.asarray(p) for p in parts], axis=-1)

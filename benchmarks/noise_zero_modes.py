@@ -44,14 +44,8 @@ GROUPS = {7: {"position": slice(0, 3), "rotation": slice(3, 6), "gripper": slice
 
 def state_windows(ds, obs_keys, to: int, horizon: int, every: int, max_demos: int):
   """(S, To, O) observation histories and (S, H, A) the recorded chunks that start with them, at every
-  ``every``-th step t of the first ``max_demos`` episodes: the dataset's windows
-  (``ejax.data.sequence.window_table``, edges padded with the episode's first and last steps) whose To-th
-  step is t, every t of an episode included."""
-  ends_E = ds.episode_ends[:max_demos]
-  win_WxH = sequence.window_table(ends_E, horizon, pad_before=to - 1, pad_after=horizon - to)
-  lengths_E = np.diff(np.concatenate([[0], ends_E]))
-  t_W = win_WxH[:, to - 1] - np.repeat(ends_E - lengths_E, lengths_E)  # one window per step, in order
-  win_SxH = win_WxH[t_W % every == 0]
+  ``every``-th step t of the first ``max_demos`` episodes (``ejax.data.sequence.state_windows``)."""
+  win_SxH = sequence.state_windows(ds.episode_ends, horizon, to, every, max_demos)
   obs_TxO = np.asarray(obs_spec.select({k.removeprefix("obs/"): v for k, v in ds.data.items()}, obs_keys,
                                        batch_ndim=1), np.float32)
   act_TxA = np.asarray(ds.data["actions"], np.float32)  # the reader's name for the action key it read

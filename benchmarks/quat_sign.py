@@ -60,11 +60,7 @@ def flips(q_Tx4: np.ndarray, episode_ends_E: np.ndarray) -> dict:
 def raw_windows(ds, names, to: int, horizon: int, every: int, max_demos: int):
   """({name: (S, To, F)} flat recorded features, (S, H, A) recorded chunks) at every ``every``-th step of
   the first ``max_demos`` episodes, padded at the edges as the training windows are."""
-  ends_E = ds.episode_ends[:max_demos]
-  win_WxH = sequence.window_table(ends_E, horizon, pad_before=to - 1, pad_after=horizon - to)
-  lengths_E = np.diff(np.concatenate([[0], ends_E]))
-  t_W = win_WxH[:, to - 1] - np.repeat(ends_E - lengths_E, lengths_E)
-  win_SxH = win_WxH[t_W % every == 0]
+  win_SxH = sequence.state_windows(ds.episode_ends, horizon, to, every, max_demos)
   raw = {n: np.asarray(ds.data[f"obs/{n}"], np.float32) for n in names}
   raw = {n: x.reshape(len(x), -1)[win_SxH[:, :to]] for n, x in raw.items()}
   return raw, np.asarray(ds.data["actions"], np.float32)[win_SxH]

@@ -55,3 +55,16 @@ def window_table(episode_ends: np.ndarray, horizon: int, pad_before: int = 0, pa
     first = np.arange(-pad_before, lengths[e] - horizon + pad_after + 1)  # window starts, may be empty
     rows.append(starts[e] + np.clip(first[:, None] + offsets_H[None, :], 0, lengths[e] - 1))
   return np.concatenate(rows, axis=0).astype(np.int32)
+
+
+def state_windows(episode_ends: np.ndarray, horizon: int, obs_horizon: int, every: int,
+                  max_episodes: int | None = None) -> np.ndarray:
+  """win_SxH: one window per ``every``-th step t of the first ``max_episodes`` episodes, the window whose
+  ``obs_horizon``-th step is t (the observation history ending at t, as a policy sees it in evaluation, then
+  the chunk that starts with it), edges padded as the training windows are. What the analysis scripts in
+  ``benchmarks/`` measure a policy on."""
+  ends_E = np.asarray(episode_ends)[:max_episodes]
+  win_WxH = window_table(ends_E, horizon, pad_before=obs_horizon - 1, pad_after=horizon - obs_horizon)
+  lengths_E = np.diff(np.concatenate([[0], ends_E]))
+  t_W = win_WxH[:, obs_horizon - 1] - np.repeat(ends_E - lengths_E, lengths_E)  # one window per step
+  return win_WxH[t_W % every == 0]

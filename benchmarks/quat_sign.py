@@ -3,7 +3,9 @@
 robosuite (and the MJX ports, ``envs/robomimic``) make a quaternion unique by w >= 0. A Panda gripper points
 down, so the end-effector's quaternion and an upright object's quaternion in the end-effector frame
 (``*_to_robot0_eef_quat``) sit near w = 0, and their sign flips whenever w crosses it: the same physical state
-is recorded as q or -q. The policy sees raw numbers, so it must learn that q and -q are one state. For each
+is recorded as q or -q. (The object's own quaternion, ``object[3:7]``, is MuJoCo's free-joint state: it does
+not flip in time; a flip_frac of 0 there is expected.) The policy sees raw numbers, so it must learn that q
+and -q are one state. For each
 ``--quat`` spec (a 4-wide x, y, z, w slice of a recorded key) this reports, on the demonstrations:
 
   ``flip_frac``     fraction of consecutive steps within an episode whose quaternions have a negative dot

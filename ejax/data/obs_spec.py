@@ -10,9 +10,10 @@ A spec may wrap that in a feature transform, "fn(name)" or "fn(name[a:b])". One 
              of its rotation matrix, 6 numbers (``envs.robomimic.osc.mat_to_rot6d``'s convention). q and -q
              are one rotation, and robosuite's quaternions are made unique by w >= 0, which flips a
              quaternion's sign whenever w crosses 0: for a gripper pointing down and an upright object, w
-             is near 0 all the time (``benchmarks/quat_sign.py``), and an object's yaw quaternion jumps at
-             180 degrees. The matrix is the same for q and -q and continuous in the rotation (Zhou et al.
-             2019, "On the continuity of rotation representations").
+             is near 0 all the time (``benchmarks/quat_sign.py``). An object's own quaternion is MuJoCo's
+             free-joint state, continuous in time, but a yaw drawn from [0, 2 pi) starts it at w = cos(yaw /
+             2): nuts at 1 and 359 degrees start at w = +1 and -1. The matrix is the same for q and -q and
+             continuous in the rotation (Zhou et al. 2019, "On the continuity of rotation representations").
 
 Design: the caller says how many leading axes are batch axes (``batch_ndim``); everything after them is
 one step's features, flattened in C order, and the slice applies to that flat feature axis. So the same

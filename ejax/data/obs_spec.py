@@ -37,15 +37,20 @@ _SPEC_RE = re.compile(r"^\s*([A-Za-z0-9_./-]+)\s*(?:\[\s*(-?\d*)\s*:\s*(-?\d*)\s
 _FN_RE = re.compile(r"^\s*([a-z0-9_]+)\s*\((.*)\)\s*$")
 
 
-def _rot6d_from_quat_xyzw(q, xp):
-  """(..., 4) x, y, z, w -> (..., 6): rows 0 and 1 of the rotation matrix (normalised first)."""
-  q = q / xp.maximum(xp.linalg.norm(q, axis=-1, keepdims=True), 1e-12)
-  x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-  return xp.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w),
-                   2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], axis=-1)
+def _rot6d_from_quat_xyzw(q):
+  """(..., 4) x, y, z, w -> (..., 6): ``envs.robomimic.osc``'s quaternion -> matrix -> 6-D rotation, the
+  convention of the absolute actions (``ejax.data.abs_actions``); NumPy in gives NumPy out."""
+  import jax
+
+  from envs.robomimic import osc  # here: importing ejax.data does not load the MuJoCo tasks
+  q_Nx4 = jnp.reshape(jnp.asarray(q), (-1, 4))
+  r6_Nx6 = jax.vmap(lambda q_4: osc.mat_to_rot6d(osc.quat_wxyz_to_mat(jnp.concatenate([q_4[3:], q_4[:3]]))))(
+      q_Nx4)
+  out = jnp.reshape(r6_Nx6, tuple(np.shape(q)[:-1]) + (6,))
+  return np.asarray(out) if isinstance(q, np.ndarray) else out
 
 
-# name -> (input width, output width, fn(x (..., in), xp) -> (..., out))
+# name -> (input width, output width, fn(x (..., in)) -> (..., out), NumPy in gives NumPy out)
 TRANSFORMS = {"rot6d": (4, 6, _rot6d_from_quat_xyzw)}
 
 
@@ -142,7 +147,7 @@ def select(obs: Mapping[str, object], specs: Sequence[str | Spec], batch_ndim: i
     batch = b
     part = x.reshape(b + (-1,))[..., s.feature_slice]
     if s.transform:
-      part = TRANSFORMS[s.transform][2](part, np if isinstance(part, np.ndarray) else jnp)
+      part = TRANSFORMS[s.transform][2](part)
     parts.append(part)
   if all(isinstance(p, np.ndarray) for p in parts):
     return np.concatenate(parts, axis=-1)

@@ -16,6 +16,12 @@
 # the 1.97 M-parameter policy that scored Lift 1.000, Can 0.993 and Square 0.935 on 1,000 CPU episodes (8,000
 # steps at batch 64): its GPU rows in a fraction of `large`'s training time, all three tasks in one call if
 # the GPU trains it as fast as expected (not yet timed there; TRAIN_S still caps each run).
+# SEEDS="0 1 2 3" (default empty: one run per task, seed 0) trains those seeds of each task's policy in one
+# graph instead (benchmarks/group_sweep.py: ejax.sweep, vmap over the models) and evaluates all of them on the
+# same 1,000 episodes of 400 steps in one graph (runs/rm_seeds_TASK/group_sweep.json: success per seed, the mean
+# with its 95% interval across seeds, pooled). On the CPU two seeds of the default Square policy, trained
+# alike on the same 200 demonstrations, scored 0.921 and 0.681 (RESULTS.md), so one seed says little.
+# There the group trains the config's 8,000 steps in full (TRAIN_S does not cap it; the call's timeout does).
 # DTYPE (model.compute_dtype): float32 by default, as the CPU runs that passed were (a delta action's errors add
 # up over its chunk; bf16 inference of the CPU Can policy scored 0.980 against fp32's 0.988 on the same 250
 # episodes, within noise, RESULTS.md); bfloat16 by default for VARIANT=large.
@@ -29,6 +35,13 @@ for T in ${TASKS:-lift can square}; do
   el "$T: generate"
   python -m ejax.data.generate --task $T --num 200 --attempts ${ATTEMPTS:-280} --out runs/rm/$T.hdf5 \
     --summary runs/rm/${T}_expert.json || continue
+  if [ -n "${SEEDS:-}" ]; then  # the seeds trained in one graph, all evaluated on the same episodes in one
+    el "$T: seeds $SEEDS"
+    python benchmarks/group_sweep.py --exp $T:$VARIANT --out runs/rm_seeds_$T --seeds $SEEDS --episodes 1000 \
+      --est-group-s 0 --group $VARIANT "" "" \
+      --base "--set data.path=runs/rm/$T.hdf5 --set model.compute_dtype=$DTYPE"
+    continue
+  fi
   el "$T: train"
   python -m ejax.train --exp $T:$VARIANT --set data.path=runs/rm/$T.hdf5 --set model.compute_dtype=$DTYPE \
     --set train.num_epochs=${EPOCHS:-300} --set train.time_limit_s=${TRAIN_S:-150} --set train.log_every=500 \

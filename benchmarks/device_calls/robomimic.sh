@@ -21,7 +21,7 @@
 # same 1,000 episodes of 400 steps in one graph (runs/rm_seeds_TASK/group_sweep.json: success per seed, the mean
 # with its 95% interval across seeds, pooled). On the CPU two seeds of the default Square policy, trained
 # alike on the same 200 demonstrations, scored 0.921 and 0.681 (RESULTS.md), so one seed says little.
-# There the group trains the config's 8,000 steps in full (TRAIN_S does not cap it; the call's timeout does).
+# There the group trains the config's steps in full (8,000 for the default) (TRAIN_S does not cap it; the call's timeout does).
 # DTYPE (model.compute_dtype): float32 by default, as the CPU runs that passed were (a delta action's errors add
 # up over its chunk; bf16 inference of the CPU Can policy scored 0.980 against fp32's 0.988 on the same 250
 # episodes, within noise, RESULTS.md); bfloat16 by default for VARIANT=large.

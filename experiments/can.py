@@ -7,7 +7,7 @@
 
 Same settings as experiments/lift.py (robomimic low-dim keys; `object` is 14-D here), evaluated on the
 MJX Can for 400 steps. Result (benchmarks/RESULTS.md): the default, trained and evaluated on a
-2-core CPU, succeeds in 0.993 of 1,000 episodes; its GPU run is not measured yet.
+2-core CPU, succeeds in 0.993 of 1,000 episodes; trained and evaluated on an H200, 0.980.
 """
 
 from __future__ import annotations

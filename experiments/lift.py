@@ -16,7 +16,7 @@ MJX Lift, 400 steps (robomimic's rollout horizon), success = cube lifted. The en
 noise at inference (`model.noise_scale=0`; `ejax.evaluate --noise-scale` sweeps it).
 
 Result (benchmarks/RESULTS.md): the default, trained and evaluated on a 2-core CPU (~30 min of training),
-lifts the cube in 1,000 of 1,000 episodes; its GPU run is not measured yet.
+lifts the cube in 1,000 of 1,000 episodes; trained on an H200 (46 s), 1,000 of 1,000 too.
 """
 
 from __future__ import annotations

@@ -14,8 +14,9 @@
 # *_abs envs at the trained noise 1): on 1,000 CPU episodes of 400 steps Square 0.992, Can 0.984, Lift 0.999.
 # VARIANT=large trains each task's `large` variant instead of the default (experiments/lift.py). The default is
 # the 1.97 M-parameter policy that scored Lift 1.000, Can 0.993 and Square 0.935 on 1,000 CPU episodes (8,000
-# steps at batch 64): its GPU rows in a fraction of `large`'s training time, all three tasks in one call if
-# the GPU trains it as fast as expected (not yet timed there; TRAIN_S still caps each run).
+# steps at batch 64). On an H200 (2026-12-19, RESULTS.md) a task took ~205 s (generate ~65 s, 8,000 steps in 46 s,
+# the 1,000-episode evaluation ~60 s with its compile), so the three tasks just miss one 575 s call; TRAIN_S
+# still caps each run.
 # SEEDS="0 1 2 3" (default empty: one run per task, seed 0) trains those seeds of each task's policy in one
 # graph instead (benchmarks/group_sweep.py: ejax.sweep, vmap over the models) and evaluates all of them on the
 # same 1,000 episodes of 400 steps in one graph (runs/rm_seeds_TASK/group_sweep.json: success per seed, the mean

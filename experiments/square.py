@@ -3,7 +3,7 @@ Energy Policy.
 
     python -m ejax.data.generate --task square --num 200 --out ~/.cache/ejax/data/square_mjx_200.hdf5
     python -m ejax.train --exp square      # the policy RESULTS.md measured
-    python -m ejax.train --exp square:abs  # the same on absolute actions (0.992 on 1,000 CPU episodes)
+    python -m ejax.train --exp square:abs  # the same on absolute actions (0.992, seed 1 0.986; 1,000 CPU eps)
     python -m ejax.train --exp square:smoke
 
 Same settings as experiments/lift.py (robomimic low-dim keys; `object` is the nut's 14-D pose and its pose

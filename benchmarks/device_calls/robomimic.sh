@@ -19,10 +19,14 @@
 # still caps each run.
 # SEEDS="0 1 2 3" (default empty: one run per task, seed 0) trains those seeds of each task's policy in one
 # graph instead (benchmarks/group_sweep.py: ejax.sweep, vmap over the models) and evaluates all of them on the
-# same 1,000 episodes of 400 steps in one graph (runs/rm_seeds_TASK/group_sweep.json: success per seed, the mean
+# same 1,000 episodes of 400 steps in one graph (runs/rm_seeds_TASK[_VARIANT]/group_sweep.json: success per seed, the mean
 # with its 95% interval across seeds, pooled). On the CPU two seeds of the default Square policy, trained
 # alike on the same 200 demonstrations, scored 0.921 and 0.681 (RESULTS.md), so one seed says little.
 # There the group trains the config's steps in full (8,000 for the default) (TRAIN_S does not cap it; the call's timeout does).
+# REUSE=1 skips a task's generation when runs/rm/TASK.hdf5 is already there (a second run in the same call, or
+# a later call on the still-warm machine: ~65 s a task on an H200), so both action spaces of a task train on
+# one file: SEEDS="0 1 2 3" TASKS=square bash ...robomimic.sh C; REUSE=1 LATENCY=0 VARIANT=abs SEEDS=... bash
+# ... C (runs/rm_seeds_square_abs; LATENCY=0 skips the latency rows the first run measured).
 # DTYPE (model.compute_dtype): float32 by default, as the CPU runs that passed were (a delta action's errors add
 # up over its chunk; bf16 inference of the CPU Can policy scored 0.980 against fp32's 0.988 on the same 250
 # episodes, within noise, RESULTS.md); bfloat16 by default for VARIANT=large.
@@ -33,12 +37,17 @@ VARIANT=${VARIANT:-default}
 [ "$VARIANT" = large ] && DTYPE=${DTYPE:-bfloat16} || DTYPE=${DTYPE:-float32}
 mkdir -p runs/rm
 for T in ${TASKS:-lift can square}; do
-  el "$T: generate"
-  python -m ejax.data.generate --task $T --num 200 --attempts ${ATTEMPTS:-280} --out runs/rm/$T.hdf5 \
-    --summary runs/rm/${T}_expert.json || continue
+  if [ -n "${REUSE:-}" ] && [ -f runs/rm/$T.hdf5 ]; then
+    el "$T: reusing runs/rm/$T.hdf5"  # made by an earlier call on this still-warm machine
+  else
+    el "$T: generate"
+    python -m ejax.data.generate --task $T --num 200 --attempts ${ATTEMPTS:-280} --out runs/rm/$T.hdf5 \
+      --summary runs/rm/${T}_expert.json || continue
+  fi
   if [ -n "${SEEDS:-}" ]; then  # the seeds trained in one graph, all evaluated on the same episodes in one
     el "$T: seeds $SEEDS"
-    python benchmarks/group_sweep.py --exp $T:$VARIANT --out runs/rm_seeds_$T --seeds $SEEDS --episodes 1000 \
+    OUTDIR=runs/rm_seeds_$T; [ "$VARIANT" = default ] || OUTDIR=${OUTDIR}_$VARIANT  # rm_seeds_square_abs
+    python benchmarks/group_sweep.py --exp $T:$VARIANT --out $OUTDIR --seeds $SEEDS --episodes 1000 \
       --est-group-s 0 --group $VARIANT "" "" \
       --base "--set data.path=runs/rm/$T.hdf5 --set model.compute_dtype=$DTYPE"
     continue
@@ -54,6 +63,6 @@ for T in ${TASKS:-lift can square}; do
 done  # the HDF5s stay in runs/rm (pack.sh leaves *.hdf5 behind)
 # batch-1 latency of the first task whose data this call made (lift unless TASKS leaves it out)
 for T in ${TASKS:-lift can square}; do [ -f runs/rm/$T.hdf5 ] && break; done
-[ -f runs/rm/$T.hdf5 ] && { el "latency ($T)"; python benchmarks/latency.py --exp $T:$VARIANT --set data.path=runs/rm/$T.hdf5 \
+[ -f runs/rm/$T.hdf5 ] && [ "${LATENCY:-1}" = 1 ] && { el "latency ($T)"; python benchmarks/latency.py --exp $T:$VARIANT --set data.path=runs/rm/$T.hdf5 \
   --heads energy --dtypes $DTYPE --variants jit actor --calls 300 --out runs/rm/latency_$T.json; }
 el done

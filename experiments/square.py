@@ -9,7 +9,7 @@ Energy Policy.
 Same settings as experiments/lift.py (robomimic low-dim keys; `object` is the nut's 14-D pose and its pose
 in the eef frame), evaluated on the MJX Square for 400 steps. Result (benchmarks/RESULTS.md): the default,
 trained and evaluated on a 2-core CPU, succeeds in 0.935 of 1,000 episodes (seed 0; 0.921 when trained
-again, seed 1 0.681, seed 2 0.917: one seed's figure is not the policy's); seed 0 trained and evaluated on
+again, seeds 1-3 0.681, 0.917, 0.912: one seed's figure is not the policy's); seed 0 trained and evaluated on
 an H200 on demonstrations generated there, 0.817.
 """
 

@@ -19,10 +19,11 @@
 # still caps each run.
 # SEEDS="0 1 2 3" (default empty: one run per task, seed 0) trains those seeds of each task's policy in one
 # graph instead (benchmarks/group_sweep.py: ejax.sweep, vmap over the models) and evaluates all of them on the
-# same 1,000 episodes of 400 steps in one graph (runs/rm_seeds_TASK[_VARIANT]/group_sweep.json: success per seed, the mean
-# with its 95% interval across seeds, pooled). On the CPU two seeds of the default Square policy, trained
-# alike on the same 200 demonstrations, scored 0.921 and 0.681 (RESULTS.md), so one seed says little.
-# There the group trains the config's steps in full (8,000 for the default) (TRAIN_S does not cap it; the call's timeout does).
+# same 1,000 episodes of 400 steps in one graph (runs/rm_seeds_TASK[_VARIANT]/group_sweep.json: success per
+# seed, the mean with its 95% interval across seeds, pooled). On the CPU four seeds of the default Square
+# policy, trained alike on the same 200 demonstrations, scored 0.921, 0.681, 0.917 and 0.912 (RESULTS.md), so
+# one seed says little. The group trains the config's steps in full (8,000 for the default): TRAIN_S does not
+# cap it, the call's timeout does.
 # REUSE=1 skips a task's generation when runs/rm/TASK.hdf5 is already there (a second run in the same call, or
 # a later call on the still-warm machine: ~65 s a task on an H200), so both action spaces of a task train on
 # one file: SEEDS="0 1 2 3" TASKS=square bash ...robomimic.sh C; REUSE=1 LATENCY=0 VARIANT=abs SEEDS=... bash

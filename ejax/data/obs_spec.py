@@ -16,8 +16,8 @@ A spec may wrap that in a feature transform, "fn(name)" or "fn(name[a:b])". One 
              continuous in the rotation (Zhou et al. 2019, "On the continuity of rotation representations").
              Measured on Square (``benchmarks/RESULTS.md``, "Quaternion observations"): the raw quaternions
              scored higher (delta, noise 0: 0.935 against 0.884 on 1,000 episodes, one seed each, inside the
-             0.68-0.93 spread of two seeds), so the robomimic experiments read them raw; the policies had
-             learned the flips.
+             0.68-0.92 spread of four seeds of the raw policy), so the robomimic experiments read them raw;
+             the policies had learned the flips.
 
 Design: the caller says how many leading axes are batch axes (``batch_ndim``); everything after them is
 one step's features, flattened in C order, and the slice applies to that flat feature axis. So the same

@@ -7,7 +7,9 @@
 
 Same settings as experiments/lift.py (robomimic low-dim keys; `object` is 14-D here), evaluated on the
 MJX Can for 400 steps. Result (benchmarks/RESULTS.md): the default, trained and evaluated on a
-2-core CPU, succeeds in 0.993 of 1,000 episodes; trained and evaluated on an H200, 0.980.
+2-core CPU, succeeds in 0.993 of 1,000 episodes; trained and evaluated on an H200, 0.980 (seed 0). Four
+seeds trained there in one graph score 0.970, 0.868, 0.981, 0.798 on the same 1,000 episodes (mean 0.904):
+on deltas Can depends on its seed, as Square did before its default moved to absolute actions.
 """
 
 from __future__ import annotations

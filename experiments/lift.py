@@ -8,6 +8,7 @@ keys as robomimic's lift/ph/low_dim.hdf5, so the config reads a real robomimic f
     python -m ejax.train --exp lift                 # the 1.97 M-parameter policy RESULTS.md measured
     python -m ejax.train --exp lift:large           # PushT's 8 x 256 backbone (not measured on an arm task)
     python -m ejax.train --exp lift:abs             # the default on absolute actions (0.999 on 1,000 CPU eps)
+    python -m ejax.train --exp lift:delta           # the same as the default (Square: its default is abs)
     python -m ejax.train --exp lift:smoke           # seconds of training on a CPU; what the tests run
 
 Observations: robomimic's low-dim set (object 10, robot0_eef_pos 3, robot0_eef_quat 4,
@@ -16,7 +17,8 @@ MJX Lift, 400 steps (robomimic's rollout horizon), success = cube lifted. The en
 noise at inference (`model.noise_scale=0`; `ejax.evaluate --noise-scale` sweeps it).
 
 Result (benchmarks/RESULTS.md): the default, trained and evaluated on a 2-core CPU (~30 min of training),
-lifts the cube in 1,000 of 1,000 episodes; trained on an H200 (46 s), 1,000 of 1,000 too.
+lifts the cube in 1,000 of 1,000 episodes; trained on an H200 (46 s), 1,000 of 1,000 too, and four seeds
+trained there in one graph 0.999, 0.997, 0.998, 0.999 on the same 1,000 episodes.
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ import ml_collections
 
 from experiments import _base
 
-VARIANTS = ("default", "large", "abs", "smoke")
+VARIANTS = ("default", "large", "abs", "delta", "smoke")
 TASK = "lift"
 OBS_KEYS = ("object", "robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos")
 
@@ -39,8 +41,17 @@ def default_hdf5(task: str = TASK) -> str:
   return env or str(pathlib.Path("~/.cache/ejax/data").expanduser() / f"{task}_mjx_200.hdf5")
 
 
-def robomimic_config(task: str, variant: str) -> ml_collections.ConfigDict:
-  """The low-dim robomimic-task config shared by lift / can / square."""
+def robomimic_config(task: str, variant: str, actions: str = "delta") -> ml_collections.ConfigDict:
+  """The low-dim robomimic-task config shared by lift / can / square.
+
+  ``actions`` is the task's default action space, "delta" (robomimic's 7-D OSC_POSE deltas) or "abs" (the
+  10-D goal poses beside them); the `abs` and `delta` variants choose one whatever the default, and `large`
+  and `smoke` keep the task's.
+  """
+  if variant in ("abs", "delta"):
+    actions = variant
+  if actions not in ("abs", "delta"):
+    raise ValueError(f"robomimic_config({task!r}): actions must be 'delta' or 'abs', got {actions!r}")
   cfg = _base.base_config()
   cfg.data.format = "robomimic_hdf5"
   cfg.data.path = default_hdf5(task)
@@ -77,7 +88,7 @@ def robomimic_config(task: str, variant: str) -> ml_collections.ConfigDict:
     cfg.train.log_every = 500
     cfg.train.ckpt_every = 4000
     cfg.train.val_every = 4000
-  if variant == "abs":
+  if actions == "abs":
     # Absolute actions (Diffusion Policy's abs_action): the 10-D goal pose each delta set, which the generator
     # writes next to the deltas (ejax.data.abs_actions), evaluated in the env variant that takes them. A goal
     # does not add up over the chunk as a delta does, so the head keeps its trained noise: on 250 CPU Square

@@ -116,24 +116,41 @@ def test_can_smoke_config_trains_and_evaluates_in_the_mjx_env(tmp_path, write_ro
 
 
 @pytest.mark.parametrize("exp,object_dim,num_params", [
-    ("can", 14, 1_970_695), ("square", 14, 1_970_695), ("lift", 10, 1_970_183)])
+    ("can", 14, 1_970_695), ("square", 14, 1_971_466), ("lift", 10, 1_970_183),
+    ("square:delta", 14, 1_970_695)])
 def test_default_config_is_the_policy_results_measured(exp, object_dim, num_params):
-  """Each arm task's default config builds the 1.97 M-parameter policy of RESULTS.md's CPU runs (the
-  parameter counts their report.json files record), at 8,000 steps of batch 64, evaluated at noise 0; the
-  `large` variant keeps PushT's backbone and optimiser."""
+  """Each arm task's default config builds the 1.97 M-parameter policy of RESULTS.md's runs (the
+  parameter counts their report.json and group_sweep.json files record), at 8,000 steps of batch 64:
+  Lift and Can on 7-D deltas at noise 0, Square on 10-D absolute goals at its trained noise 1; the `large`
+  variant keeps PushT's backbone and optimiser and the task's action space."""
   from ejax import config
   from ejax.model import policy_net
   cfg = config.load(exp)
-  net = policy_net.build(cfg.model, action_dim=7, obs_horizon=cfg.data.obs_horizon, horizon=cfg.data.horizon)
+  absolute = cfg.data.action_key == "actions_abs"
+  assert absolute == (exp == "square")
+  assert cfg.eval.env == exp.split(":")[0] + ("_abs" if absolute else "")
+  net = policy_net.build(cfg.model, action_dim=10 if absolute else 7, obs_horizon=cfg.data.obs_horizon,
+                         horizon=cfg.data.horizon)
   shapes = jax.eval_shape(lambda k: policy_net.init_params(net, k, object_dim + 3 + 4 + 2), jax.random.key(0))
   assert policy_net.count_params(shapes) == num_params
   assert (cfg.train.num_steps, cfg.train.batch_size, cfg.optim.lr) == (8000, 64, 1e-3)
-  assert cfg.model.noise_scale == 0.0 and cfg.eval.max_steps == 400 and cfg.eval.num_envs == 1000
-  large, pusht = config.load(f"{exp}:large"), config.load("pusht")
+  assert cfg.model.noise_scale == (1.0 if absolute else 0.0)
+  assert cfg.eval.max_steps == 400 and cfg.eval.num_envs == 1000
+  task = exp.split(":")[0]
+  large, pusht = config.load(f"{task}:large"), config.load("pusht")
   assert (large.model.width, large.model.depth, large.model.head_width, large.train.batch_size,
           large.optim.lr) == (pusht.model.width, pusht.model.depth, pusht.model.head_width,
                               pusht.train.batch_size, pusht.optim.lr)
-  assert large.model.noise_scale == 0.0 and large.train.num_epochs == 1000 and large.train.num_steps == 0
+  assert large.train.num_epochs == 1000 and large.train.num_steps == 0
+  default = config.load(task)
+  assert (large.data.action_key, large.eval.env, large.model.noise_scale) == (
+      default.data.action_key, default.eval.env, default.model.noise_scale)
+
+
+def test_robomimic_config_names_a_bad_action_space():
+  from experiments import lift
+  with pytest.raises(ValueError, match="actions must be 'delta' or 'abs', got 'absolute'"):
+    lift.robomimic_config("square", "default", actions="absolute")
 
 
 @pytest.fixture(scope="module")

@@ -122,9 +122,13 @@ def test_mjx_matches_cpu_mujoco_through_a_handle_grasp(env, grasp_trace):
 
 def test_square_smoke_config_trains_and_evaluates_in_the_mjx_env(tmp_path, write_robomimic_demos):
   from ejax import config, train
-  path = write_robomimic_demos(tmp_path / "square.hdf5", object_dim=14, seed=3)
+  from ejax.data import abs_actions
+  # square:smoke is the default's small copy, so it trains on absolute actions, as the default does
+  path = abs_actions.add_abs_actions(write_robomimic_demos(tmp_path / "delta.hdf5", object_dim=14, seed=3),
+                                     tmp_path / "square.hdf5")["dst"]
   cfg = config.apply_overrides(config.load("square:smoke"), [f"data.path={path}"])
-  assert cfg.eval.env == "square" and cfg.eval.max_steps == 8 and tuple(cfg.data.obs_keys)[0] == "object"
+  assert cfg.eval.env == "square_abs" and cfg.data.action_key == "actions_abs" and cfg.eval.max_steps == 8
+  assert tuple(cfg.data.obs_keys)[0] == "object"
   _, state = train.train(cfg, tmp_path / "run", progress=False)
   final = json.loads((tmp_path / "run" / "report.json").read_text())["final_eval"]
   assert final["episodes"] == 2 and final["nonfinite"] == 0

@@ -12,6 +12,8 @@
 # Square policy scored 0.936 at 0 and 0.392 at 1 (RESULTS.md).
 # VARIANT=abs trains the default policy on the generated files' absolute actions (actions_abs, evaluated in the
 # *_abs envs at the trained noise 1): on 1,000 CPU episodes of 400 steps Square 0.992, Can 0.984, Lift 0.999.
+# Square's default is the absolute one since 2026-12-20 (four H200 seeds 0.969-0.977, deltas 0.657-0.929), so
+# there VARIANT=delta is the other action space; for Lift and Can it is VARIANT=abs.
 # VARIANT=large trains each task's `large` variant instead of the default (experiments/lift.py). The default is
 # the 1.97 M-parameter policy that scored Lift 1.000, Can 0.993 and Square 0.935 on 1,000 CPU episodes (8,000
 # steps at batch 64). On an H200 (2026-12-19, RESULTS.md) a task took ~205 s (generate ~65 s, 8,000 steps in 46 s,
@@ -26,8 +28,10 @@
 # cap it, the call's timeout does.
 # REUSE=1 skips a task's generation when runs/rm/TASK.hdf5 is already there (a second run in the same call, or
 # a later call on the still-warm machine: ~65 s a task on an H200), so both action spaces of a task train on
-# one file: SEEDS="0 1 2 3" TASKS=square bash ...robomimic.sh C; REUSE=1 LATENCY=0 VARIANT=abs SEEDS=... bash
-# ... C (runs/rm_seeds_square_abs; LATENCY=0 skips the latency rows the first run measured).
+# one file: SEEDS="0 1 2 3" TASKS=can bash ...robomimic.sh C; REUSE=1 LATENCY=0 VARIANT=abs SEEDS=... bash
+# ... C (runs/rm_seeds_can_abs; LATENCY=0 skips the latency rows the first run measured). On an H200 such a
+# group (four models, 8,000 steps in one graph, then their 4,000 episodes in one) took ~70-76 s to train and
+# ~75-85 s to evaluate with its compile, so one generated task and both groups take ~390 s (2026-12-20).
 # DTYPE (model.compute_dtype): float32 by default, as the CPU runs that passed were (a delta action's errors add
 # up over its chunk; bf16 inference of the CPU Can policy scored 0.980 against fp32's 0.988 on the same 250
 # episodes, within noise, RESULTS.md); bfloat16 by default for VARIANT=large.

@@ -76,11 +76,19 @@ def plot_learning_curve(workdir: pathlib.Path, steps_per_epoch: int) -> pathlib.
 
 
 def write(workdir: pathlib.Path, summary: dict) -> None:
-  summary = dict(summary, commit=git_commit(), device=device_name(), python=platform.python_version(),
-                 jax=jax.__version__)
+  """report.json and report.md. ``summary["commit"]``, where given, is the commit the run started from;
+  where the tree has moved since, ``commit_at_end`` says where it ended (a run of tens of minutes can
+  outlast a commit)."""
+  now = git_commit()
+  summary = dict(summary, commit=summary.get("commit") or now, device=device_name(),
+                 python=platform.python_version(), jax=jax.__version__)
+  if summary["commit"] != now:
+    summary["commit_at_end"] = now
   (workdir / "report.json").write_text(json.dumps(summary, indent=2))
   lines = [f"# {summary.get('exp', workdir.name)}", "",
-           f"commit `{summary['commit']}`, device `{summary['device']}`, jax {summary['jax']}", "",
+           f"commit `{summary['commit']}`"
+           + (f" (at the end `{summary['commit_at_end']}`)" if "commit_at_end" in summary else "")
+           + f", device `{summary['device']}`, jax {summary['jax']}", "",
            f"command: `{summary.get('command', '')}`", "", "| figure | value |", "|---|---|"]
   for key, value in _rows(summary):
     lines.append(f"| {key} | {value} |")

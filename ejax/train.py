@@ -220,6 +220,7 @@ def default_workdir(cfg) -> pathlib.Path:
 def train(cfg: ml_collections.ConfigDict, workdir: str | pathlib.Path | None = None, resume: bool = False,
           progress: bool = True) -> tuple[Trainer, TrainState]:
   workdir = pathlib.Path(workdir) if workdir else default_workdir(cfg)
+  commit = report.git_commit()  # the code this run starts from; the tree may move while it trains
   tr = make_trainer(cfg)
   k = keys(cfg, tr.mesh)
   state = init_state(tr, k["init"])
@@ -289,13 +290,14 @@ def train(cfg: ml_collections.ConfigDict, workdir: str | pathlib.Path | None = N
     print(f"time limit reached at step {step}/{tr.total_steps}; continue with --resume", file=sys.stderr)
   elif step == tr.total_steps:
     finish(tr, state, workdir, evaluator, log_dir=workdir, train_seconds=train_seconds,
-           steps_this_run=step - first_step, progress=progress)
+           steps_this_run=step - first_step, progress=progress, commit=commit)
   return tr, state
 
 
 def finish(tr: Trainer, state: TrainState, workdir: pathlib.Path, evaluator, log_dir, train_seconds: float,
-           steps_this_run: int, progress: bool) -> dict:
-  """Final evaluation, recordings and the report."""
+           steps_this_run: int, progress: bool, commit: str | None = None) -> dict:
+  """Final evaluation, recordings and the report (``commit``: the one the run started from; the report says
+  the commit at its end too where that differs)."""
   cfg = tr.cfg
   summary = {"exp": f"{cfg.run.exp}:{cfg.run.variant}",
              "command": "python -m ejax.train " + " ".join(sys.argv[1:]),
@@ -303,6 +305,8 @@ def finish(tr: Trainer, state: TrainState, workdir: pathlib.Path, evaluator, log
              "batch_size": cfg.train.batch_size, "params": policy_net.count_params(state.params),
              "train_seconds": train_seconds, "train_steps_per_s": steps_this_run / max(train_seconds, 1e-9),
              "data": {k: v for k, v in tr.info.items() if isinstance(v, (int, float, str))}}
+  if commit:
+    summary["commit"] = commit
   if evaluator:
     from ejax import record
     episodes = cfg.eval.final_episodes or cfg.eval.num_envs

@@ -126,3 +126,18 @@ def test_time_limit_checkpoints_and_stops(tmp_path):
   _, state = train.train(smoke("train.time_limit_s=1e-9"), tmp_path, progress=False)
   assert int(state.step) == 5
   assert checkpoint.manager(tmp_path).latest_step() == 5
+
+
+def test_report_names_the_commit_the_run_started_from(tmp_path, monkeypatch):
+  """A run that outlasts a commit reports the commit it started from, and the one it ended at beside it."""
+  from ejax import report
+  commits = iter(["aaa1111", "bbb2222"])
+  monkeypatch.setattr(report, "git_commit", lambda repo=None: next(commits))
+  train.train(smoke(), tmp_path, progress=False)
+  rep = json.loads((tmp_path / "report.json").read_text())
+  assert (rep["commit"], rep["commit_at_end"]) == ("aaa1111", "bbb2222")
+  assert "commit `aaa1111` (at the end `bbb2222`)" in (tmp_path / "report.md").read_text()
+  monkeypatch.setattr(report, "git_commit", lambda repo=None: "ccc3333")  # unmoved: one commit, no note
+  report.write(tmp_path, {"exp": "x", "commit": "ccc3333"})
+  rep = json.loads((tmp_path / "report.json").read_text())
+  assert rep["commit"] == "ccc3333" and "commit_at_end" not in rep

@@ -389,3 +389,27 @@ def test_quat_sign_counts_flips_and_a_policy_that_reads_rot6d_is_unmoved():
   assert raw_reader["policy_vs_demo"]["median"] == pytest.approx(0.6)
   rot6d_reader = qs.sensitivity(Fake(("rot6d(q)",)), None, raw, demo, [obs_spec.parse("q")])
   assert rot6d_reader["q"]["negate_all"]["median"] == 0.0 and rot6d_reader["q"]["negate_last"]["p90"] == 0.0
+
+
+def test_can_release_by_hand():
+  rel = script("can_release")
+  from envs.robomimic import can
+  inside = [can.TARGET_LO_3[0] + 0.05, can.TARGET_LO_3[1] + 0.05, can.FLOOR + 0.06]  # in the quadrant
+  outside = [can.BIN1_2[0], can.BIN1_2[1], can.FLOOR + 0.06]                           # still in bin1
+  # 3 episodes x 4 steps. 0: placed at t 2, eef 0.01 m above it at the end (not let go). 1: placed at
+  # t 1, eef 0.1 m away (a success). 2: never placed; its t = 3 is past its length 3 and must not count.
+  pos_TxNx3 = np.array([[outside, outside, outside], [outside, inside, outside],
+                        [inside, inside, outside], [inside, inside, inside]])
+  eef_end_Nx3 = np.array([np.add(inside, [0, 0, 0.01]), np.add(inside, [0, 0, 0.1]), outside])
+  grip_TxN = np.array([[1.0, 1.0, 1.0], [1.0, -1.0, 1.0], [1.0, -1.0, 1.0], [-1.0, -1.0, 1.0]])
+  per = rel.release_stats(pos_TxNx3, eef_end_Nx3, grip_TxN, np.array([4, 4, 3]))
+  assert list(per["in_quadrant_ever"]) == [True, True, False]
+  assert list(per["in_quadrant_end"]) == [True, True, False]
+  assert list(per["first_in_quadrant_t"]) == [2, 1, -1]
+  np.testing.assert_allclose(per["eef_can_end_m"], [0.01, 0.1, 0.0], atol=1e-12)
+  assert list(per["grip_end"]) == [-1.0, -1.0, 1.0]
+  s = rel.by_outcome(per, np.array([0.0, 1.0, 0.0]))
+  assert s["failure"].pop("median_eef_can_end_m") == pytest.approx(0.005)
+  assert s["failure"] == {"episodes": 2, "in_quadrant_ever": 1, "in_quadrant_end": 1,
+                          "in_quadrant_end_eef_within_release": 1, "gripper_open_end": 1}
+  assert s["success"]["in_quadrant_end_eef_within_release"] == 0 and s["success"]["episodes"] == 1

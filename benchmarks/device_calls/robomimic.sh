@@ -11,7 +11,8 @@
 # 0.772 at 0.5 on the same 250 episodes, while the 12-epoch one scored 0.820 and 0.768; a 1.97 M-parameter
 # Square policy scored 0.936 at 0 and 0.392 at 1 (RESULTS.md).
 # VARIANT=abs trains the default policy on the generated files' absolute actions (actions_abs, evaluated in the
-# *_abs envs at the trained noise 1): on 1,000 CPU episodes of 400 steps Square 0.992, Can 0.984, Lift 0.999.
+# *_abs envs at the trained noise 1): on 1,000 CPU episodes of 400 steps Square 0.992, Can 0.984, Lift 0.999
+# (seed 0; Can's seed 1 0.472, RESULTS.md).
 # Square's default is the absolute one since 2026-12-20 (four H200 seeds 0.969-0.977, deltas 0.657-0.929), so
 # there VARIANT=delta is the other action space; for Lift and Can it is VARIANT=abs.
 # VARIANT=large trains each task's `large` variant instead of the default (experiments/lift.py). The default is

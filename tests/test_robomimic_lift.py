@@ -186,3 +186,22 @@ def test_missing_lift_data_says_how_to_generate_it(tmp_path, capsys):
   missing = tmp_path / "none.hdf5"
   assert train.main(["--exp", "lift:smoke", "--set", f"data.path={missing}", "--workdir", str(tmp_path)]) == 2
   assert "python -m ejax.data.generate --task lift" in capsys.readouterr().err
+
+
+def test_post_success_steps_keep_the_expert_going_after_its_first_success():
+  """--post-success-steps K: each demo runs on K steps past its first success, the same episode up to
+  there, the expert still holding the cube up after it; the summary's success length stays the first
+  success's."""
+  ds0, _, s0 = generate.generate("lift", 3, 4, seed=0, max_steps=80)
+  ds5, _, s5 = generate.generate("lift", 3, 4, seed=0, max_steps=80, post_success=5)
+  assert s0["successes"] == s5["successes"] >= 3 and s5["post_success_steps"] == 5
+  assert s5["mean_success_length"] == s0["mean_success_length"]
+  assert list(ds5.lengths) == [n + 5 for n in ds0.lengths]
+  for i in range(ds0.num_episodes):
+    cut, longer = ds0.episode(i), ds5.episode(i)
+    n = len(cut["actions"])
+    np.testing.assert_allclose(longer["actions"][:n], cut["actions"], atol=1e-5)
+    np.testing.assert_allclose(longer["obs/object"][:n], cut["obs/object"], atol=1e-5)
+    assert cut["rewards"][-1] == 1 and np.all(longer["rewards"][n - 1:] == 1)  # lifted, and still up
+    assert longer["dones"].tolist() == [0] * (n + 4) + [1]
+  assert generate.main(["--task", "lift", "--num", "1", "--post-success-steps", "-1", "--out", "x.hdf5"]) == 2

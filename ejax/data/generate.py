@@ -5,8 +5,9 @@
 Runs `attempts` expert episodes in one compiled graph (vmap over episodes, a while loop over steps that
 stops once every episode is done), prints the expert's success rate over all of them (the measure of
 envs/robomimic/README.md), keeps the first `num` successful episodes, each cut at its first success as
-robomimic's demos are, and writes them with ejax.data.robomimic_hdf5.write: data/demo_i/{actions, rewards,
-dones, states, obs/<key>}, mask/train and mask/valid (a seeded 90/10 split), env_args.
+robomimic's demos are (`--post-success-steps K`: K steps after it, the expert going on), and writes them
+with ejax.data.robomimic_hdf5.write: data/demo_i/{actions, rewards, dones, states, obs/<key>}, mask/train
+and mask/valid (a seeded 90/10 split), env_args.
 states[t] = [time, qpos, qvel] of the simulator before action t (robosuite's flattened state layout).
 Each demo also holds actions_abs (T, 10): the goal pose each delta action set, as absolute actions
 (ejax.data.abs_actions; what the `abs` experiment variants train on).
@@ -30,8 +31,12 @@ from ejax.data import episodes as episodes_lib
 ROBOSUITE_NAMES = {"lift": "Lift", "can": "PickPlaceCan", "square": "NutAssemblySquare"}
 
 
-def make_expert_rollout(env, init_fn, act_fn, max_steps: int):
-  """-> rollout(keys_Nx) -> (trace dict of (T, N, ...) arrays, final env state); pure and jittable."""
+def make_expert_rollout(env, init_fn, act_fn, max_steps: int, post_success: int = 0):
+  """-> rollout(key, num) -> (trace dict of (T, N, ...) arrays, final env state, (N,) steps recorded after
+  each episode's first success); pure and jittable. The steps recorded per episode are the final state's
+  ``info["steps"]``. ``post_success`` > 0 keeps each episode running (and recorded) for that many steps
+  after its first success instead of stopping it there, the expert going on with what it does (the arm
+  tasks' experts: their retreat), up to ``max_steps``; the env's success metric stays its max."""
 
   def rollout(key, num: int):
     key_env, key_expert, key_act = jax.random.split(key, 3)
@@ -47,22 +52,33 @@ def make_expert_rollout(env, init_fn, act_fn, max_steps: int):
     buf = jax.tree.map(lambda x: jnp.zeros((max_steps,) + x.shape, x.dtype), example)
     buf["rewards"] = jnp.zeros((max_steps, num), jnp.float32)
 
+    def finished(state, extra_N):
+      # the env's own done (success, time limit, non-finite), except that a success runs on for
+      # post_success more steps
+      succeeded = state.metrics["max_reward"] > 0
+      stopped = (state.metrics["nonfinite"] > 0) | (state.info["steps"] >= max_steps)
+      return stopped | jnp.where(succeeded, extra_N >= post_success, state.done)
+
     def cond(carry):
-      t, state, _, _ = carry
-      return (t < max_steps) & ~jnp.all(state.done)
+      t, state, _, _, extra_N = carry
+      return (t < max_steps) & ~jnp.all(finished(state, extra_N))
 
     def body(carry):
-      t, state, es, buf = carry
+      t, state, es, buf, extra_N = carry
       keys = jax.random.split(jax.random.fold_in(key_act, t), num)
       action_Nx7, es = jax.vmap(act_fn)(state.obs, es, keys)
       rec = record(state, action_Nx7)
-      state = jax.vmap(env.step)(state, action_Nx7)
+      stop_N = finished(state, extra_N)
+      after_N = (state.metrics["max_reward"] > 0) & ~stop_N  # past its success, still running
+      state = jax.vmap(env.step)(state.replace(done=stop_N), action_Nx7)
       rec["rewards"] = state.reward
       buf = jax.tree.map(lambda b, r: b.at[t].set(r), buf, rec)
-      return t + 1, state, es, buf
+      return t + 1, state, es, buf, extra_N + after_N.astype(jnp.int32)
 
-    _, state, _, buf = jax.lax.while_loop(cond, body, (jnp.zeros((), jnp.int32), state, es, buf))
-    return buf, state
+    zeros_N = jnp.zeros((num,), jnp.int32)
+    _, state, _, buf, extra_N = jax.lax.while_loop(cond, body,
+                                                   (jnp.zeros((), jnp.int32), state, es, buf, zeros_N))
+    return buf, state, extra_N
 
   return rollout
 
@@ -109,8 +125,11 @@ def batch_size(attempts: int, cap: int | None) -> int:
 
 
 def generate(task: str, num: int, attempts: int, seed: int = 0, max_steps: int = 400, chunk: int = 0,
-             progress: bool = False):
+             progress: bool = False, post_success: int = 0):
   """-> (Dataset of the first `num` successful demos, None if none succeeded; env; summary dict).
+
+  post_success > 0 keeps that many steps past each demo's first success (make_expert_rollout); the
+  summary's mean_success_length is still the steps to the first success.
 
   chunk > 0 runs the attempts as batches of `chunk` episodes through one compiled graph (batch c draws
   from fold_in(key(seed), c)): the same work in less memory, with progress between batches. chunk = 0
@@ -120,15 +139,15 @@ def generate(task: str, num: int, attempts: int, seed: int = 0, max_steps: int =
   from envs.robomimic import experts
   init_fn, act_fn = experts.make(task)
   env = registry.make(task, max_steps=max_steps)
-  rollout = jax.jit(make_expert_rollout(env, init_fn, act_fn, max_steps), static_argnums=1,
+  rollout = jax.jit(make_expert_rollout(env, init_fn, act_fn, max_steps, post_success), static_argnums=1,
                     compiler_options=getattr(env, "compiler_options", None))
   chunk = chunk or batch_size(attempts, getattr(env, "episode_chunk", None))
   t0 = time.perf_counter()
   parts = []
   for c in range(-(-attempts // chunk)):
     key = jax.random.key(seed) if chunk == attempts else jax.random.fold_in(jax.random.key(seed), c)
-    trace, state = jax.device_get(jax.block_until_ready(rollout(key, chunk)))
-    parts.append((trace, state.metrics["max_reward"], state.info["steps"], state.metrics["nonfinite"]))
+    trace, state, extra = jax.device_get(jax.block_until_ready(rollout(key, chunk)))
+    parts.append((trace, state.metrics["max_reward"], state.info["steps"], state.metrics["nonfinite"], extra))
     if progress:
       done = sum(len(p[1]) for p in parts)
       ok = sum(float(np.sum(p[1])) for p in parts)
@@ -140,13 +159,14 @@ def generate(task: str, num: int, attempts: int, seed: int = 0, max_steps: int =
   success_N = np.concatenate([p[1] for p in parts])[:attempts]
   length_N = np.concatenate([p[2] for p in parts])[:attempts]
   nonfinite_N = np.concatenate([p[3] for p in parts])[:attempts]
+  first_success_N = length_N - np.concatenate([p[4] for p in parts])[:attempts]  # steps to the first success
   ds = successful_episodes(trace, success_N, length_N, num)[0] if success_N.any() else None
   from ejax import evaluate
   lo, hi = evaluate.confidence_interval(success_N)
   summary = {"task": task, "attempts": attempts, "success_rate": float(success_N.mean()),
              "success_ci95": [lo, hi], "successes": int(success_N.sum()),
-             "mean_success_length": float(length_N[success_N > 0].mean()) if success_N.any() else None,
-             "nonfinite": int(np.sum(nonfinite_N > 0)), "chunk": chunk,
+             "mean_success_length": float(first_success_N[success_N > 0].mean()) if success_N.any() else None,
+             "post_success_steps": post_success, "nonfinite": int(np.sum(nonfinite_N > 0)), "chunk": chunk,
              "max_steps": max_steps, "seed": seed, "wall_s_with_compile": wall,
              "device": str(jax.devices()[0].device_kind)}
   return ds, env, summary
@@ -172,6 +192,9 @@ def parse_args(argv):
   p.add_argument("--chunk", type=int, default=0,
                  help="episodes per compiled batch (default: all at once; on CPU, batches of at most the "
                       "env's episode_chunk)")
+  p.add_argument("--post-success-steps", type=int, default=0,
+                 help="keep this many steps past each demo's first success, the expert going on (default 0: "
+                      "cut at it, as robomimic's demos are)")
   p.add_argument("--summary", default=None, help="also write the summary JSON here")
   return p.parse_args(argv)
 
@@ -184,8 +207,11 @@ def main(argv=None) -> int:
           file=sys.stderr)
     return 2
   attempts = args.attempts or int(np.ceil(1.25 * args.num)) + 8
+  if args.post_success_steps < 0:
+    print(f"error: --post-success-steps must be >= 0, got {args.post_success_steps}", file=sys.stderr)
+    return 2
   ds, env, summary = generate(args.task, args.num, attempts, args.seed, args.max_steps, args.chunk,
-                              progress=True)
+                              progress=True, post_success=args.post_success_steps)
   print(json.dumps(summary, indent=2))
   got = ds.num_episodes if ds is not None else 0
   if got < args.num:

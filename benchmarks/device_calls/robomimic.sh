@@ -33,6 +33,10 @@
 # ... C (runs/rm_seeds_can_abs; LATENCY=0 skips the latency rows the first run measured). On an H200 such a
 # group (four models, 8,000 steps in one graph, then their 4,000 episodes in one) took ~70-76 s to train and
 # ~75-85 s to evaluate with its compile, so one generated task and both groups take ~390 s (2026-12-20).
+# POST=K (default 0) keeps K steps past each demonstration's first success (`generate --post-success-steps`):
+# Can's failing seeds set the can down in place and leave the gripper within robosuite's release distance
+# (RESULTS.md, 2026-12-20), and demonstrations cut at the success show little of the retreat. A REUSEd file
+# keeps whatever POST made it.
 # DTYPE (model.compute_dtype): float32 by default, as the CPU runs that passed were (a delta action's errors add
 # up over its chunk; bf16 inference of the CPU Can policy scored 0.980 against fp32's 0.988 on the same 250
 # episodes, within noise, RESULTS.md); bfloat16 by default for VARIANT=large.
@@ -48,7 +52,7 @@ for T in ${TASKS:-lift can square}; do
   else
     el "$T: generate"
     python -m ejax.data.generate --task $T --num 200 --attempts ${ATTEMPTS:-280} --out runs/rm/$T.hdf5 \
-      --summary runs/rm/${T}_expert.json || continue
+      --post-success-steps ${POST:-0} --summary runs/rm/${T}_expert.json || continue
   fi
   if [ -n "${SEEDS:-}" ]; then  # the seeds trained in one graph, all evaluated on the same episodes in one
     el "$T: seeds $SEEDS"

@@ -11,7 +11,9 @@ MJX Can for 400 steps. Result (benchmarks/RESULTS.md): the default, trained and 
 seeds trained there in one graph score 0.970, 0.868, 0.981, 0.798 on the same 1,000 episodes (mean 0.904):
 on deltas Can depends on its seed, as Square did before its default moved to absolute actions, and on
 absolute actions too (seed 1 on the CPU: 0.472, most failures setting the can down in its quadrant but
-leaving the gripper within robosuite's 0.0424 m of it; benchmarks/can_release.py).
+leaving the gripper within robosuite's 0.0424 m of it; benchmarks/can_release.py). On demonstrations that
+run 10 steps past their first success (`python -m ejax.data.generate ... --post-success-steps 10`) that
+seed scores 0.996 on 250 CPU episodes.
 """
 
 from __future__ import annotations

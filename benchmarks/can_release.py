@@ -25,10 +25,9 @@ import json
 import pathlib
 import sys
 
-import jax
 import numpy as np
 
-from envs.robomimic import can
+from envs.robomimic import can, task
 
 
 def in_quadrant(pos_Tx3) -> np.ndarray:
@@ -65,43 +64,20 @@ def by_outcome(per: dict, success_N) -> dict:
   return out
 
 
-def eef_at(env, qpos_TxNxQ, t_N) -> np.ndarray:
-  """(N, 3) end-effector site positions at step t_N[n] of each episode: MuJoCo's kinematics on the host."""
-  import mujoco
-  m = env.mj_model
-  d = mujoco.MjData(m)
-  out = np.zeros((qpos_TxNxQ.shape[1], 3))
-  for n, t in enumerate(t_N):  # one kinematics call per episode, on recorded data
-    d.qpos[:] = qpos_TxNxQ[t, n]
-    mujoco.mj_kinematics(m, d)
-    out[n] = d.site_xpos[env.eef_site]
-  return out
-
-
 def main(argv=None) -> int:
-  from ejax import evaluate, record
-  ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-  ap.add_argument("--ckpt", required=True)
-  ap.add_argument("--episodes", type=int, default=100)
-  ap.add_argument("--max-steps", type=int, default=400)
-  ap.add_argument("--noise-scale", type=float, default=None, help="default: the checkpoint's")
-  ap.add_argument("--seed-start", type=int, default=100000)
+  from ejax import evaluate
+  ap = evaluate.add_traced_run_args(argparse.ArgumentParser(description=__doc__.split("\n\n")[0]), 400)
   ap.add_argument("--out", type=pathlib.Path, required=True)
   args = ap.parse_args(argv)
   pol, params, rec, env = evaluate.load_run(args.ckpt, args.max_steps)
   if not isinstance(env, can.Can):
     print(f"error: {args.ckpt} evaluates in {type(env).__name__}, not the Can task", file=sys.stderr)
     return 2
-  noise = pol.noise_scale if args.noise_scale is None else args.noise_scale
-  res, trace, timing = evaluate.evaluate_params(
-      pol, env, jax.tree.map(lambda x: x[None], params), args.episodes, jax.random.PRNGKey(0), args.max_steps,
-      args.seed_start, record=args.episodes, noise_scale_K=[noise])
-  res = res[0]
-  length_N = record.episode_lengths(trace["done"])
+  res, trace, length_N, timing, noise = evaluate.traced_run(pol, params, env, args.episodes, args.max_steps,
+                                                            args.seed_start, args.noise_scale)
   qpos = np.asarray(trace["state"])
-  end_N = np.maximum(np.asarray(length_N) - 1, 0)
-  per = release_stats(qpos[:, :, can.CAN_QPOS][..., :3], eef_at(env, qpos, end_N), trace["action"][..., -1],
-                      length_N)
+  per = release_stats(qpos[:, :, can.CAN_QPOS][..., :3], env.eef_positions(task.at_end(qpos, length_N)),
+                      trace["action"][..., -1], length_N)
   summary = by_outcome(per, res["success"])
   doc = {"ckpt": args.ckpt, "step": rec["step"], "noise_scale": noise, "episodes": args.episodes,
          "max_steps": args.max_steps, "seed_start": args.seed_start, "release_dist_m": can.RELEASE_DIST,

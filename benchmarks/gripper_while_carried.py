@@ -31,7 +31,6 @@ import json
 import pathlib
 import sys
 
-import jax
 import numpy as np
 
 from envs.robomimic import task
@@ -94,29 +93,20 @@ def grasp_in_object(env, qpos_TxNxQ, first_carried_N) -> np.ndarray:
   """(N, 3) end-effector site position in the object's frame at each episode's first carried step (NaN where
   never carried): MuJoCo's kinematics on the recorded qpos, on the host."""
   import mujoco
-  m = env.mj_model
-  d = mujoco.MjData(m)
-  out = np.full((qpos_TxNxQ.shape[1], 3), np.nan)
-  for n, t in enumerate(first_carried_N):  # one kinematics call per episode, on recorded data
-    if t < 0:
-      continue
-    d.qpos[:] = qpos_TxNxQ[t, n]
-    mujoco.mj_kinematics(m, d)
-    obj = np.asarray(qpos_TxNxQ[t, n, env.OBJECT_QPOS])
+  t_N = np.asarray(first_carried_N)
+  qpos_NxQ = np.asarray(qpos_TxNxQ)[np.maximum(t_N, 0), np.arange(t_N.size)]
+  eef_Nx3, obj_Nx7 = env.eef_positions(qpos_NxQ), qpos_NxQ[:, env.OBJECT_QPOS]
+  out = np.full((t_N.size, 3), np.nan)
+  for n in np.flatnonzero(t_N >= 0):
     mat = np.zeros(9)
-    mujoco.mju_quat2Mat(mat, obj[3:])
-    out[n] = mat.reshape(3, 3).T @ (d.site_xpos[env.eef_site] - obj[:3])
+    mujoco.mju_quat2Mat(mat, obj_Nx7[n, 3:])
+    out[n] = mat.reshape(3, 3).T @ (eef_Nx3[n] - obj_Nx7[n, :3])
   return out
 
 
 def main(argv=None) -> int:
-  from ejax import evaluate, record
-  ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-  ap.add_argument("--ckpt", required=True)
-  ap.add_argument("--episodes", type=int, default=100)
-  ap.add_argument("--max-steps", type=int, default=300)
-  ap.add_argument("--noise-scale", type=float, default=None, help="default: the checkpoint's")
-  ap.add_argument("--seed-start", type=int, default=100000)
+  from ejax import evaluate
+  ap = evaluate.add_traced_run_args(argparse.ArgumentParser(description=__doc__.split("\n\n")[0]), 300)
   ap.add_argument("--lifted", type=float, default=0.03, help="m above the start that counts as carried")
   ap.add_argument("--tilt", type=float, default=30.0, help="degrees of tilt that count as turned")
   ap.add_argument("--out", type=pathlib.Path, required=True)
@@ -125,12 +115,8 @@ def main(argv=None) -> int:
   if not hasattr(env, "OBJECT_QPOS"):
     print(f"error: {type(env).__name__} is not an arm task (envs/robomimic)", file=sys.stderr)
     return 2
-  noise = pol.noise_scale if args.noise_scale is None else args.noise_scale
-  res, trace, timing = evaluate.evaluate_params(
-      pol, env, jax.tree.map(lambda x: x[None], params), args.episodes, jax.random.PRNGKey(0), args.max_steps,
-      args.seed_start, record=args.episodes, noise_scale_K=[noise])
-  res = res[0]
-  length_N = record.episode_lengths(trace["done"])
+  res, trace, length_N, timing, noise = evaluate.traced_run(pol, params, env, args.episodes, args.max_steps,
+                                                            args.seed_start, args.noise_scale)
   obj_TxNx7 = trace["state"][:, :, env.OBJECT_QPOS]
   per = carried_grip(trace["action"][..., -1], obj_TxNx7[..., 2], length_N, args.lifted, obj_TxNx7[..., 3:],
                      args.tilt)

@@ -254,6 +254,31 @@ def load_run(workdir, max_steps: int | None = None):
   return pol, params, rec, make_env(cfg)
 
 
+def traced_run(pol: policy_lib.Policy, params, env, num_episodes: int, max_steps: int,
+               seed_start: int = 100000, noise_scale: float | None = None):
+  """One parameter set (``load_run``'s) on ``num_episodes`` episodes, every one recorded, policy key 0: what
+  the analysis scripts in ``benchmarks/`` look at. ``noise_scale`` default: the policy's.
+
+  Returns (per-episode numpy results, trace, (N,) episode lengths, timings, the noise scale used)."""
+  from ejax import record as record_lib
+  noise = pol.noise_scale if noise_scale is None else noise_scale
+  results, trace, timing = evaluate_params(pol, env, jax.tree.map(lambda x: x[None], params), num_episodes,
+                                           jax.random.PRNGKey(0), max_steps, seed_start, record=num_episodes,
+                                           noise_scale_K=[noise])
+  return results[0], trace, record_lib.episode_lengths(trace["done"]), timing, noise
+
+
+def add_traced_run_args(ap: argparse.ArgumentParser, max_steps: int) -> argparse.ArgumentParser:
+  """``traced_run``'s flags on an analysis script's parser: --ckpt, --episodes, --max-steps, --noise-scale,
+  --seed-start."""
+  ap.add_argument("--ckpt", required=True)
+  ap.add_argument("--episodes", type=int, default=100)
+  ap.add_argument("--max-steps", type=int, default=max_steps)
+  ap.add_argument("--noise-scale", type=float, default=None, help="default: the checkpoint's")
+  ap.add_argument("--seed-start", type=int, default=100000)
+  return ap
+
+
 def place(init_Nx5: np.ndarray, params, mesh: jax.sharding.Mesh):
   """-> (initial states padded and split over ``data``, params on ``mesh``). Params already on the mesh
   (a training state's, replicated or FSDP-sharded) stay as they are; others are replicated."""

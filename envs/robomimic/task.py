@@ -275,6 +275,17 @@ class ArmTask:
       qpos_TxQ.append(d.qpos.copy())
     return np.stack(qpos_TxQ)
 
+  def eef_positions(self, qpos_NxQ) -> np.ndarray:
+    """(N, 3) end-effector site positions of N recorded qpos: CPU MuJoCo's kinematics, on the host."""
+    m = self.mj_model
+    d = mujoco.MjData(m)
+    eef_Nx3 = np.zeros((len(qpos_NxQ), 3))
+    for n, qpos_Q in enumerate(np.asarray(qpos_NxQ)):  # one kinematics call per recorded qpos
+      d.qpos[:] = qpos_Q
+      mujoco.mj_kinematics(m, d)
+      eef_Nx3[n] = d.site_xpos[self.eef_site]
+    return eef_Nx3
+
   def physics_step(self, data: mjx.Data, action, null_qpos_7) -> mjx.Data:
     goal = (jnp.zeros(3), jnp.eye(3))
 

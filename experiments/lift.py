@@ -8,7 +8,7 @@ keys as robomimic's lift/ph/low_dim.hdf5, so the config reads a real robomimic f
     python -m ejax.train --exp lift                 # the 1.97 M-parameter policy RESULTS.md measured
     python -m ejax.train --exp lift:large           # PushT's 8 x 256 backbone (not measured on an arm task)
     python -m ejax.train --exp lift:abs             # the default on absolute actions (0.999 on 1,000 CPU eps)
-    python -m ejax.train --exp lift:delta           # the same as the default (Square: its default is abs)
+    python -m ejax.train --exp lift:delta           # the same as the default (Can's and Square's are abs)
     python -m ejax.train --exp lift:smoke           # seconds of training on a CPU; what the tests run
 
 Observations: robomimic's low-dim set (object 10, robot0_eef_pos 3, robot0_eef_quat 4,
@@ -18,7 +18,8 @@ noise at inference (`model.noise_scale=0`; `ejax.evaluate --noise-scale` sweeps 
 
 Result (benchmarks/RESULTS.md): the default, trained and evaluated on a 2-core CPU (~30 min of training),
 lifts the cube in 1,000 of 1,000 episodes; trained on an H200 (46 s), 1,000 of 1,000 too, and four seeds
-trained there in one graph 0.999, 0.997, 0.998, 0.999 on the same 1,000 episodes.
+trained there in one graph 0.999, 0.997, 0.998, 0.999 on the same 1,000 episodes, and on demonstrations that
+run 10 steps past their first success (the generator's default since 2026-12-20) 0.999, 0.998, 1.000, 1.000.
 """
 
 from __future__ import annotations

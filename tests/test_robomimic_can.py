@@ -98,14 +98,17 @@ def test_object_obs_is_the_can_pose_in_the_eef_frame(env):
 
 
 def test_can_smoke_config_trains_and_evaluates_in_the_mjx_env(tmp_path, write_robomimic_demos):
-  """can:smoke reads the same robomimic keys (object 14-D), trains, and evaluates closed-loop in the MJX
-  Can."""
+  """can:smoke reads the same robomimic keys (object 14-D), trains on absolute actions as the default does,
+  and evaluates closed-loop in the MJX Can that takes them."""
   import json
 
   from ejax import config, train
-  path = write_robomimic_demos(tmp_path / "can.hdf5", object_dim=14, seed=2)
+  from ejax.data import abs_actions
+  path = abs_actions.add_abs_actions(write_robomimic_demos(tmp_path / "delta.hdf5", object_dim=14, seed=2),
+                                     tmp_path / "can.hdf5")["dst"]
   cfg = config.apply_overrides(config.load("can:smoke"), [f"data.path={path}"])
-  assert cfg.eval.env == "can" and cfg.eval.max_steps == 8 and tuple(cfg.data.obs_keys)[0] == "object"
+  assert cfg.eval.env == "can_abs" and cfg.data.action_key == "actions_abs" and cfg.eval.max_steps == 8
+  assert tuple(cfg.data.obs_keys)[0] == "object"
   _, state = train.train(cfg, tmp_path / "run", progress=False)
   assert int(state.step) == 10
   report = json.loads((tmp_path / "run" / "report.json").read_text())
@@ -116,18 +119,18 @@ def test_can_smoke_config_trains_and_evaluates_in_the_mjx_env(tmp_path, write_ro
 
 
 @pytest.mark.parametrize("exp,object_dim,num_params", [
-    ("can", 14, 1_970_695), ("square", 14, 1_971_466), ("lift", 10, 1_970_183),
-    ("square:delta", 14, 1_970_695)])
+    ("can", 14, 1_971_466), ("square", 14, 1_971_466), ("lift", 10, 1_970_183),
+    ("square:delta", 14, 1_970_695), ("can:delta", 14, 1_970_695)])
 def test_default_config_is_the_policy_results_measured(exp, object_dim, num_params):
   """Each arm task's default config builds the 1.97 M-parameter policy of RESULTS.md's runs (the
   parameter counts their report.json and group_sweep.json files record), at 8,000 steps of batch 64:
-  Lift and Can on 7-D deltas at noise 0, Square on 10-D absolute goals at its trained noise 1; the `large`
+  Lift on 7-D deltas at noise 0, Can and Square on 10-D absolute goals at the trained noise 1; the `large`
   variant keeps PushT's backbone and optimiser and the task's action space."""
   from ejax import config
   from ejax.model import policy_net
   cfg = config.load(exp)
   absolute = cfg.data.action_key == "actions_abs"
-  assert absolute == (exp == "square")
+  assert absolute == (exp in ("can", "square"))
   assert cfg.eval.env == exp.split(":")[0] + ("_abs" if absolute else "")
   net = policy_net.build(cfg.model, action_dim=10 if absolute else 7, obs_horizon=cfg.data.obs_horizon,
                          horizon=cfg.data.horizon)

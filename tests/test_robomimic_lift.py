@@ -1,6 +1,7 @@
 """Robomimic Lift on MJX: physics parity with CPU MuJoCo, OSC tracking, observation keys, the generated
 HDF5 read back by the Robomimic reader, and the lift:smoke experiment end to end (CPU, tiny batches)."""
 
+import inspect
 import json
 
 import cv2
@@ -191,8 +192,8 @@ def test_missing_lift_data_says_how_to_generate_it(tmp_path, capsys):
 def test_post_success_steps_keep_the_expert_going_after_its_first_success():
   """--post-success-steps K: each demo runs on K steps past its first success, the same episode up to
   there, the expert still holding the cube up after it; the summary's success length stays the first
-  success's."""
-  ds0, _, s0 = generate.generate("lift", 3, 4, seed=0, max_steps=80)
+  success's. K = 0 cuts at the success; the default is 10, on the command line and in generate()."""
+  ds0, _, s0 = generate.generate("lift", 3, 4, seed=0, max_steps=80, post_success=0)
   ds5, _, s5 = generate.generate("lift", 3, 4, seed=0, max_steps=80, post_success=5)
   assert s0["successes"] == s5["successes"] >= 3 and s5["post_success_steps"] == 5
   assert s5["mean_success_length"] == s0["mean_success_length"]
@@ -205,3 +206,5 @@ def test_post_success_steps_keep_the_expert_going_after_its_first_success():
     assert cut["rewards"][-1] == 1 and np.all(longer["rewards"][n - 1:] == 1)  # lifted, and still up
     assert longer["dones"].tolist() == [0] * (n + 4) + [1]
   assert generate.main(["--task", "lift", "--num", "1", "--post-success-steps", "-1", "--out", "x.hdf5"]) == 2
+  assert generate.parse_args(["--task", "lift", "--num", "1", "--out", "x.hdf5"]).post_success_steps == 10
+  assert inspect.signature(generate.generate).parameters["post_success"].default == 10

@@ -13,8 +13,9 @@
 # VARIANT=abs trains the default policy on the generated files' absolute actions (actions_abs, evaluated in the
 # *_abs envs at the trained noise 1): on 1,000 CPU episodes of 400 steps Square 0.992, Can 0.984, Lift 0.999
 # (seed 0; Can's seed 1 0.472, RESULTS.md).
-# Square's default is the absolute one since 2026-12-20 (four H200 seeds 0.969-0.977, deltas 0.657-0.929), so
-# there VARIANT=delta is the other action space; for Lift and Can it is VARIANT=abs.
+# Square's and Can's defaults are the absolute ones since 2026-12-20 (four H200 seeds each: Square 0.969-0.977,
+# deltas 0.657-0.929; Can 0.977-0.986 on post-success data, deltas 0.776-0.988), so there VARIANT=delta is the
+# other action space; for Lift it is VARIANT=abs.
 # VARIANT=large trains each task's `large` variant instead of the default (experiments/lift.py). The default is
 # the 1.97 M-parameter policy that scored Lift 1.000, Can 0.993 and Square 0.935 on 1,000 CPU episodes (8,000
 # steps at batch 64). On an H200 (2026-12-19, RESULTS.md) a task took ~205 s (generate ~65 s, 8,000 steps in 46 s,
@@ -29,14 +30,14 @@
 # cap it, the call's timeout does.
 # REUSE=1 skips a task's generation when runs/rm/TASK.hdf5 is already there (a second run in the same call, or
 # a later call on the still-warm machine: ~65 s a task on an H200), so both action spaces of a task train on
-# one file: SEEDS="0 1 2 3" TASKS=can bash ...robomimic.sh C; REUSE=1 LATENCY=0 VARIANT=abs SEEDS=... bash
-# ... C (runs/rm_seeds_can_abs; LATENCY=0 skips the latency rows the first run measured). On an H200 such a
+# one file: SEEDS="0 1 2 3" TASKS=can bash ...robomimic.sh C; REUSE=1 LATENCY=0 VARIANT=delta SEEDS=... bash
+# ... C (runs/rm_seeds_can_delta; LATENCY=0 skips the latency rows the first run measured). On an H200 such a
 # group (four models, 8,000 steps in one graph, then their 4,000 episodes in one) took ~70-76 s to train and
 # ~75-85 s to evaluate with its compile, so one generated task and both groups take ~390 s (2026-12-20).
-# POST=K (default 0) keeps K steps past each demonstration's first success (`generate --post-success-steps`):
-# Can's failing seeds set the can down in place and leave the gripper within robosuite's release distance
-# (RESULTS.md, 2026-12-20), and demonstrations cut at the success show little of the retreat. A REUSEd file
-# keeps whatever POST made it.
+# POST=K (default 10, the generator's) keeps K steps past each demonstration's first success (`generate
+# --post-success-steps`; POST=0 cuts at it): on cut files Can's failing seeds set the can down in place and
+# left the gripper within robosuite's release distance; on files with 10 more steps four H200 seeds per task
+# pass (RESULTS.md, 2026-12-20, second session). A REUSEd file keeps whatever POST made it.
 # DTYPE (model.compute_dtype): float32 by default, as the CPU runs that passed were (a delta action's errors add
 # up over its chunk; bf16 inference of the CPU Can policy scored 0.980 against fp32's 0.988 on the same 250
 # episodes, within noise, RESULTS.md); bfloat16 by default for VARIANT=large.
@@ -52,7 +53,7 @@ for T in ${TASKS:-lift can square}; do
   else
     el "$T: generate"
     python -m ejax.data.generate --task $T --num 200 --attempts ${ATTEMPTS:-280} --out runs/rm/$T.hdf5 \
-      --post-success-steps ${POST:-0} --summary runs/rm/${T}_expert.json || continue
+      --post-success-steps ${POST:-10} --summary runs/rm/${T}_expert.json || continue
   fi
   if [ -n "${SEEDS:-}" ]; then  # the seeds trained in one graph, all evaluated on the same episodes in one
     el "$T: seeds $SEEDS"

@@ -12,8 +12,8 @@ goal is set from exactly the observed pose, so the two action kinds drive the ar
 is the goal up to robosuite's own bookkeeping (its controller reads the pose once per policy step too).
 
 ``python -m ejax.data.generate`` writes ``actions_abs`` next to ``actions``; a config trains on it with
-``data.action_key=actions_abs`` and evaluates in the ``*_abs`` env (``--exp square``, whose default it is;
-``--exp can:abs``).
+``data.action_key=actions_abs`` and evaluates in the ``*_abs`` env (``--exp square`` and ``--exp can``,
+whose default it is; ``--exp lift:abs``).
 """
 
 from __future__ import annotations

@@ -4,10 +4,10 @@
 
 Runs `attempts` expert episodes in one compiled graph (vmap over episodes, a while loop over steps that
 stops once every episode is done), prints the expert's success rate over all of them (the measure of
-envs/robomimic/README.md), keeps the first `num` successful episodes, each cut at its first success as
-robomimic's demos are (`--post-success-steps K`: K steps after it, the expert going on), and writes them
-with ejax.data.robomimic_hdf5.write: data/demo_i/{actions, rewards, dones, states, obs/<key>}, mask/train
-and mask/valid (a seeded 90/10 split), env_args.
+envs/robomimic/README.md), keeps the first `num` successful episodes, each running POST_SUCCESS_STEPS (10)
+steps past its first success, the expert going on (`--post-success-steps 0` cuts each at it, as robomimic's
+demos are), and writes them with ejax.data.robomimic_hdf5.write: data/demo_i/{actions, rewards, dones,
+states, obs/<key>}, mask/train and mask/valid (a seeded 90/10 split), env_args.
 states[t] = [time, qpos, qvel] of the simulator before action t (robosuite's flattened state layout).
 Each demo also holds actions_abs (T, 10): the goal pose each delta action set, as absolute actions
 (ejax.data.abs_actions; what the `abs` experiment variants train on).
@@ -29,6 +29,11 @@ from ejax.data import abs_actions, robomimic_hdf5
 from ejax.data import episodes as episodes_lib
 
 ROBOSUITE_NAMES = {"lift": "Lift", "can": "PickPlaceCan", "square": "NutAssemblySquare"}
+# Steps each demo keeps past its expert's first success. Cut at it (0), Can's policies set the can down in its
+# quadrant and left the gripper within the success test's release distance (the data show little of the
+# retreat); on files with 10 more steps four H200 seeds per task pass: Lift 0.999, Can 0.983 (absolute
+# actions), Square 0.973, and Lift and Square score as on the cut files (benchmarks/RESULTS.md, 2026-12-20).
+POST_SUCCESS_STEPS = 10
 
 
 def make_expert_rollout(env, init_fn, act_fn, max_steps: int, post_success: int = 0):
@@ -125,11 +130,11 @@ def batch_size(attempts: int, cap: int | None) -> int:
 
 
 def generate(task: str, num: int, attempts: int, seed: int = 0, max_steps: int = 400, chunk: int = 0,
-             progress: bool = False, post_success: int = 0):
+             progress: bool = False, post_success: int = POST_SUCCESS_STEPS):
   """-> (Dataset of the first `num` successful demos, None if none succeeded; env; summary dict).
 
-  post_success > 0 keeps that many steps past each demo's first success (make_expert_rollout); the
-  summary's mean_success_length is still the steps to the first success.
+  post_success keeps that many steps past each demo's first success (make_expert_rollout; 0 cuts each at
+  it); the summary's mean_success_length is still the steps to the first success.
 
   chunk > 0 runs the attempts as batches of `chunk` episodes through one compiled graph (batch c draws
   from fold_in(key(seed), c)): the same work in less memory, with progress between batches. chunk = 0
@@ -192,9 +197,9 @@ def parse_args(argv):
   p.add_argument("--chunk", type=int, default=0,
                  help="episodes per compiled batch (default: all at once; on CPU, batches of at most the "
                       "env's episode_chunk)")
-  p.add_argument("--post-success-steps", type=int, default=0,
-                 help="keep this many steps past each demo's first success, the expert going on (default 0: "
-                      "cut at it, as robomimic's demos are)")
+  p.add_argument("--post-success-steps", type=int, default=POST_SUCCESS_STEPS,
+                 help=f"keep this many steps past each demo's first success, the expert going on (default "
+                      f"{POST_SUCCESS_STEPS}; 0 cuts each at it, as robomimic's demos are)")
   p.add_argument("--summary", default=None, help="also write the summary JSON here")
   return p.parse_args(argv)
 

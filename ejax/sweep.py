@@ -20,13 +20,17 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import hashlib
+import json
 import math
 import os
+import pathlib
 import shlex
 import time
 from collections.abc import Mapping, Sequence
 
 import chex
+import flax.serialization
 import jax
 import jax.numpy as jnp
 import ml_collections
@@ -112,21 +116,69 @@ def make_group_train(tr: train.Trainer, scalar_paths: Sequence[str], max_traces:
 
 
 def train_group(cfg: ml_collections.ConfigDict, seeds: Sequence[int] = (0, 1, 2),
-                scalars: Mapping[str, Sequence[float]] | None = None, name: str = "") -> Trained:
-  """Train every (variant, seed) of one architecture in one compiled graph; see the module docstring."""
+                scalars: Mapping[str, Sequence[float]] | None = None, name: str = "", chunk: int = 0,
+                cache_dir: str | os.PathLike | None = None) -> Trained:
+  """Train every (variant, seed) of one architecture in one compiled graph; see the module docstring.
+
+  ``chunk`` > 0 trains the K models in graphs of at most ``chunk`` models, one after another (one compile
+  when ``chunk`` divides K); ``cache_dir`` keeps each trained chunk there (``group_<key>.msgpack``, the key
+  a hash of the config, the chunk's variants and the jax version) and loads it instead of training when
+  it is there: a study cut off by a time limit goes on where it stopped when run again."""
   scalars = dict(scalars or {})
   variants = _variants(seeds, scalars)
   t0 = time.perf_counter()
   tr = train.make_trainer(cfg)
-  keys = [train.keys(ml_collections.ConfigDict({"seed": v["seed"]})) for v in variants]
-  keys_K = {purpose: jnp.stack([k[purpose] for k in keys]) for purpose in ("init", "data", "train")}
-  scalars_KxP = jnp.asarray([[v[p] for p in scalars] for v in variants], jnp.float32).reshape(
-      len(variants), len(scalars))
-  params_K, loss_KxC = jax.block_until_ready(make_group_train(tr, tuple(scalars))(
-      keys_K["init"], scalars_KxP, tr.train_data, keys_K["data"], keys_K["train"]))
+  size = chunk if 0 < chunk < len(variants) else len(variants)
+  train_all = None
+  parts, seconds = [], {"train_s": 0.0, "cached_models": 0}
+  for start in range(0, len(variants), size):
+    part = variants[start:start + size]
+    path = _cache_path(cache_dir, cfg, part)
+    if path is not None and path.exists():
+      params_k, loss_kxc, part_s = _load_chunk(path)
+      seconds["cached_models"] += len(part)
+    else:
+      t_part = time.perf_counter()
+      train_all = train_all or make_group_train(tr, tuple(scalars))
+      keys = [train.keys(ml_collections.ConfigDict({"seed": v["seed"]})) for v in part]
+      keys_k = {purpose: jnp.stack([k[purpose] for k in keys]) for purpose in ("init", "data", "train")}
+      scalars_kxp = jnp.asarray([[v[p] for p in scalars] for v in part], jnp.float32).reshape(
+          len(part), len(scalars))
+      params_k, loss_kxc = jax.block_until_ready(train_all(
+          keys_k["init"], scalars_kxp, tr.train_data, keys_k["data"], keys_k["train"]))
+      part_s = time.perf_counter() - t_part + (t_part - t0 if start == 0 else 0.0)  # the first: + data
+      if path is not None:
+        _save_chunk(path, params_k, loss_kxc, part_s)
+    parts.append((params_k, loss_kxc))
+    seconds["train_s"] += part_s
+  params_K = parts[0][0] if len(parts) == 1 else jax.tree.map(lambda *xs: jnp.concatenate(xs),
+                                                               *[p for p, _ in parts])
+  loss_KxC = np.concatenate([np.asarray(loss) for _, loss in parts])
   pol = policy.from_config(cfg, tr.stats, tr.info["action_dim"])
-  return Trained(name or cfg.run.exp, cfg, tr, pol, params_K, variants, np.asarray(loss_KxC).T,
-                 {"train_s": time.perf_counter() - t0})
+  seconds["wall_s"] = time.perf_counter() - t0
+  return Trained(name or cfg.run.exp, cfg, tr, pol, params_K, variants, loss_KxC.T, seconds)
+
+
+def _cache_path(cache_dir, cfg: ml_collections.ConfigDict, part: Sequence[dict]) -> pathlib.Path | None:
+  if cache_dir is None:
+    return None
+  key = hashlib.sha256(json.dumps([cfg.to_json_best_effort(sort_keys=True), list(part), jax.__version__],
+                                  sort_keys=True).encode()).hexdigest()[:16]
+  return pathlib.Path(cache_dir).expanduser() / f"group_{key}.msgpack"
+
+
+def _save_chunk(path: pathlib.Path, params_k, loss_kxc, train_s: float) -> None:
+  path.parent.mkdir(parents=True, exist_ok=True)
+  blob = flax.serialization.msgpack_serialize(
+      {"params": jax.tree.map(np.asarray, params_k), "loss": np.asarray(loss_kxc), "train_s": train_s})
+  tmp = path.with_suffix(".tmp")
+  tmp.write_bytes(blob)
+  tmp.replace(path)  # a call killed mid-write leaves no half file under the cache's name
+
+
+def _load_chunk(path: pathlib.Path):
+  doc = flax.serialization.msgpack_restore(path.read_bytes())
+  return jax.tree.map(jnp.asarray, doc["params"]), np.asarray(doc["loss"]), float(doc["train_s"])
 
 
 def _group_act_fn(groups: Sequence[Trained], episodes: int) -> evaluate.ActFn:
@@ -267,14 +319,19 @@ def format_table(rows: Sequence[dict], metric: str = "success", label: str = "gr
 # overrides to every PushT config ("a=b c=d"; "--set" tokens are ignored, so $PUSHT_HDF5 of
 # benchmarks/device_env.sh can be passed as is); EJAX_NOTEBOOK_STEPS sets the PushT training steps at full
 # size (steps, not epochs: a group costs the same whatever the data, which the mirror images doubled).
+# EJAX_NOTEBOOK_CHUNK is the most models one training graph holds (``train_group``'s chunk; full: 6, so
+# the alpha notebook's 12 PushT models train as two graphs of one compile) and EJAX_NOTEBOOK_CACHE a
+# directory keeping every trained chunk (``train_group``'s cache_dir; unset: none): a full-size notebook cut
+# off by the GPU call's 10-minute limit, run again on the same machine, trains only what it had not.
 SIZES = {
-    "smoke": {"variant": "smoke", "seeds": (0, 1), "episodes": 4, "overrides": ()},
+    "smoke": {"variant": "smoke", "seeds": (0, 1), "episodes": 4, "overrides": (), "chunk": 0},
     "full": {"variant": "default", "seeds": (0, 1, 2), "episodes": 500,
-             "overrides": ("model.compute_dtype=bfloat16", "eval.record_episodes=0")},
+             "overrides": ("model.compute_dtype=bfloat16", "eval.record_episodes=0"), "chunk": 6},
 }
 # PushT at 3,000 steps: 0.675 on DP's 90 demonstrations, 0.764 with their mirror images (the default), and
-# 20,000 steps add little (0.696 vs 0.669 on DP's 90; benchmarks/RESULTS.md, issue 5). 2,000 keeps a notebook
-# of 12 vmapped models inside one 10-minute GPU call.
+# 20,000 steps add little (0.696 vs 0.669 on DP's 90; benchmarks/RESULTS.md, issue 5). 2,000 was to keep a
+# notebook of 12 vmapped models inside one 10-minute GPU call; at today's defaults two models took 138 s for
+# 3,000 steps on an H200 (2026-12-20), so the alpha notebook may not, and EJAX_NOTEBOOK_CACHE lets it go on.
 FULL_STEPS = 2000
 
 
@@ -286,7 +343,10 @@ def notebook_settings(environ: Mapping[str, str] | None = None) -> dict:
   pusht = [t for t in shlex.split(environ.get("EJAX_NOTEBOOK_PUSHT_SET", "")) if t != "--set"]
   if size == "full":
     pusht = [f"train.num_steps={int(environ.get('EJAX_NOTEBOOK_STEPS', FULL_STEPS))}"] + pusht
-  return dict(SIZES[size], size=size, pusht_overrides=tuple(pusht))
+  out = dict(SIZES[size], size=size, pusht_overrides=tuple(pusht))
+  chunk = int(environ.get("EJAX_NOTEBOOK_CHUNK", out.pop("chunk")))
+  out["group_options"] = {"chunk": chunk, "cache_dir": environ.get("EJAX_NOTEBOOK_CACHE") or None}
+  return out
 
 
 def load_config(exp: str, settings: Mapping, overrides: Sequence[str] = ()) -> ml_collections.ConfigDict:

@@ -61,6 +61,42 @@ def test_seeds_and_alphas_in_one_graph_equal_separate_runs():
   np.testing.assert_allclose(swapped[1][::-1], loss_KxC, rtol=1e-6)
 
 
+def test_chunked_and_cached_groups_equal_one_graph(tmp_path, monkeypatch):
+  """chunk=c trains the same K models as one graph does, c at a time; cache_dir keeps each chunk and a
+  second call loads them instead of training (a study cut off goes on where it stopped)."""
+  cfg = config.apply_overrides(config.load("bimodal:smoke"), ["train.num_steps=10"])
+  seeds, scalars = (0, 1), {"loss.alpha": (1.0, 1.7)}
+  whole = sweep.train_group(cfg, seeds, scalars)
+  for chunk in (2, 3):  # 2 + 2 (one compile), 3 + 1
+    part = sweep.train_group(cfg, seeds, scalars, chunk=chunk)
+    assert part.variants == whole.variants and part.seconds["cached_models"] == 0
+    chex.assert_trees_all_close(_without_key_bias(part.params_K), _without_key_bias(whole.params_K),
+                                rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(part.loss_CxK, whole.loss_CxK, rtol=1e-5)
+
+  cache = tmp_path / "cache"
+  first = sweep.train_group(cfg, seeds, scalars, chunk=2, cache_dir=cache)
+  files = sorted(cache.glob("group_*.msgpack"))
+  assert len(files) == 2 and first.seconds["cached_models"] == 0
+
+  def no_training(*args, **kwargs):
+    raise AssertionError("trained although every chunk is cached")
+  monkeypatch.setattr(sweep, "make_group_train", no_training)
+  again = sweep.train_group(cfg, seeds, scalars, chunk=2, cache_dir=cache)
+  assert again.seconds["cached_models"] == 4 and again.seconds["train_s"] == first.seconds["train_s"]
+  chex.assert_trees_all_equal(jax.device_get(again.params_K), jax.device_get(first.params_K))
+  np.testing.assert_array_equal(again.loss_CxK, first.loss_CxK)
+  monkeypatch.undo()
+
+  files[1].unlink()  # cut off after one chunk: the next call trains only the other
+  resumed = sweep.train_group(cfg, seeds, scalars, chunk=2, cache_dir=cache)
+  assert resumed.seconds["cached_models"] == 2 and len(list(cache.glob("group_*.msgpack"))) == 2
+  chex.assert_trees_all_close(resumed.params_K, first.params_K, rtol=1e-6, atol=1e-7)
+  other = sweep.train_group(cfg, seeds, {"loss.alpha": (1.0, 1.2)}, chunk=2, cache_dir=cache)
+  assert other.seconds["cached_models"] == 2  # alpha 1.0's chunk is the same models; 1.2's is new
+  assert len(list(cache.glob("group_*.msgpack"))) == 3
+
+
 def test_optimiser_and_ema_scalars_in_one_graph_equal_a_separate_run():
   """Learning rate, weight decay and the EMA's schedule vary inside a group too: the variant that changes all
   four trains exactly as ``train.make_run_steps`` with those values set in the config."""
@@ -283,3 +319,8 @@ def test_notebook_settings_from_the_environment():
   assert sweep.load_config("bimodal", full).data.format == "synthetic_bimodal"  # PushT overrides only
   with pytest.raises(ValueError, match="smoke, full"):
     sweep.notebook_settings({"EJAX_NOTEBOOK_SIZE": "huge"})
+  assert smoke["group_options"] == {"chunk": 0, "cache_dir": None}
+  assert full["group_options"] == {"chunk": 6, "cache_dir": None}
+  cached = sweep.notebook_settings({"EJAX_NOTEBOOK_SIZE": "full", "EJAX_NOTEBOOK_CHUNK": "4",
+                                    "EJAX_NOTEBOOK_CACHE": "runs/nb"})
+  assert cached["group_options"] == {"chunk": 4, "cache_dir": "runs/nb"}

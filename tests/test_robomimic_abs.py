@@ -1,6 +1,7 @@
 """Absolute arm actions (robosuite's control_delta=False, Diffusion Policy's abs_action): the 6-D rotation,
 the delta -> absolute conversion driving the arm exactly as the deltas did (MJX and CPU MuJoCo), the
-conversion CLI and its errors, and the `abs` experiment variant trained and evaluated end to end."""
+conversion CLI and its errors, the `abs` experiment variant trained and evaluated end to end, and the
+smoke configs of the tasks whose default is absolute (can, square)."""
 
 import json
 
@@ -140,3 +141,23 @@ def test_abs_variant_trains_on_actions_abs_and_evaluates_in_the_abs_env(tmp_path
   assert record["action_dim"] == 10 and record["config"]["eval"]["env"] == "lift_abs"
   assert pol.chunk(params, jnp.zeros((1, cfg.data.obs_horizon, record["obs_dim"])), jax.random.key(0)
                    ).shape[-1] == 10
+
+
+@pytest.mark.parametrize("exp,seed,placed", [("can", 2, "no can in bin2"),
+                                             ("square", 3, "no nut on the peg")])
+def test_absolute_default_smoke_configs_train_and_evaluate_in_the_mjx_env(tmp_path, write_robomimic_demos,
+                                                                          exp, seed, placed):
+  """can:smoke and square:smoke are their defaults' small copies: they read the robomimic keys (object
+  14-D), train on absolute actions and evaluate closed-loop in the MJX env that takes them."""
+  path = abs_actions.add_abs_actions(write_robomimic_demos(tmp_path / "delta.hdf5", object_dim=14, seed=seed),
+                                     tmp_path / f"{exp}.hdf5")["dst"]
+  cfg = config.apply_overrides(config.load(f"{exp}:smoke"), [f"data.path={path}"])
+  assert cfg.eval.env == f"{exp}_abs" and cfg.data.action_key == "actions_abs" and cfg.eval.max_steps == 8
+  assert tuple(cfg.data.obs_keys)[0] == "object"
+  _, state = train.train(cfg, tmp_path / "run", progress=False)
+  assert int(state.step) == 10
+  report = json.loads((tmp_path / "run" / "report.json").read_text())
+  assert report["train_steps"] == 10
+  final = report["final_eval"]
+  assert final["episodes"] == 2 and final["nonfinite"] == 0
+  assert final["mean_length"] == 8, placed  # after 8 random steps: ran to the limit

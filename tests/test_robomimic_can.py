@@ -1,7 +1,8 @@
 """Can (PickPlaceCan) on MJX: robosuite's success test (the bin quadrant, and the gripper away from the
 can), the can standing in its bin, robomimic's 14-D object observation (pose in the eef frame), MJX-vs-CPU
 parity through a grasp (one compiled scan), the can and the fingers against the bin floor and walls (one
-compiled call, with CPU parity), and can:smoke training and evaluating in the MJX env."""
+compiled call, with CPU parity), and the default config's policy. can:smoke training and evaluating:
+tests/test_robomimic_abs.py."""
 
 import jax
 import jax.numpy as jnp
@@ -95,27 +96,6 @@ def test_object_obs_is_the_can_pose_in_the_eef_frame(env):
   can_mat = np.asarray(osc.quat_wxyz_to_mat(jnp.asarray(d.qpos[can.CAN_QPOS][3:])))
   np.testing.assert_allclose(osc.quat_wxyz_to_mat(jnp.concatenate([rel_q[3:], rel_q[:3]])),
                              eef_mat.T @ can_mat, atol=1e-5)
-
-
-def test_can_smoke_config_trains_and_evaluates_in_the_mjx_env(tmp_path, write_robomimic_demos):
-  """can:smoke reads the same robomimic keys (object 14-D), trains on absolute actions as the default does,
-  and evaluates closed-loop in the MJX Can that takes them."""
-  import json
-
-  from ejax import config, train
-  from ejax.data import abs_actions
-  path = abs_actions.add_abs_actions(write_robomimic_demos(tmp_path / "delta.hdf5", object_dim=14, seed=2),
-                                     tmp_path / "can.hdf5")["dst"]
-  cfg = config.apply_overrides(config.load("can:smoke"), [f"data.path={path}"])
-  assert cfg.eval.env == "can_abs" and cfg.data.action_key == "actions_abs" and cfg.eval.max_steps == 8
-  assert tuple(cfg.data.obs_keys)[0] == "object"
-  _, state = train.train(cfg, tmp_path / "run", progress=False)
-  assert int(state.step) == 10
-  report = json.loads((tmp_path / "run" / "report.json").read_text())
-  assert report["train_steps"] == 10
-  final = report["final_eval"]
-  assert final["episodes"] == 2 and final["nonfinite"] == 0
-  assert final["mean_length"] == 8  # no can in bin2 after 8 random steps: ran to the limit
 
 
 @pytest.mark.parametrize("exp,object_dim,num_params", [

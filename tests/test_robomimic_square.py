@@ -1,8 +1,6 @@
 """Square (NutAssemblySquare) on MJX: robosuite's on-peg success test on hand-made states, the nut resting
 on the table where robosuite places it, robomimic's 14-D object observation, MJX-vs-CPU parity through a
-handle grasp (one compiled scan), and square:smoke training and evaluating in the MJX env."""
-
-import json
+handle grasp (one compiled scan). square:smoke training and evaluating: tests/test_robomimic_abs.py."""
 
 import jax
 import jax.numpy as jnp
@@ -118,19 +116,3 @@ def test_mjx_matches_cpu_mujoco_through_a_handle_grasp(env, grasp_trace):
   assert err[:, :7].max() < 2e-4, err[:, :7].max()                                # arm joints, rad
   assert err[:, 7:9].max() < 2e-5, err[:, 7:9].max()                              # fingers, m
   assert err[:, square.NUT_QPOS][:, :3].max() < 2e-4, err[:, square.NUT_QPOS][:, :3].max()  # nut, m
-
-
-def test_square_smoke_config_trains_and_evaluates_in_the_mjx_env(tmp_path, write_robomimic_demos):
-  from ejax import config, train
-  from ejax.data import abs_actions
-  # square:smoke is the default's small copy, so it trains on absolute actions, as the default does
-  path = abs_actions.add_abs_actions(write_robomimic_demos(tmp_path / "delta.hdf5", object_dim=14, seed=3),
-                                     tmp_path / "square.hdf5")["dst"]
-  cfg = config.apply_overrides(config.load("square:smoke"), [f"data.path={path}"])
-  assert cfg.eval.env == "square_abs" and cfg.data.action_key == "actions_abs" and cfg.eval.max_steps == 8
-  assert tuple(cfg.data.obs_keys)[0] == "object"
-  _, state = train.train(cfg, tmp_path / "run", progress=False)
-  final = json.loads((tmp_path / "run" / "report.json").read_text())["final_eval"]
-  assert final["episodes"] == 2 and final["nonfinite"] == 0
-  assert final["mean_length"] == 8  # no nut on the peg after 8 random steps: ran to the limit
-  assert int(state.step) == 10

@@ -12,7 +12,9 @@ another; a group is skipped when what is left of the budget is less than the slo
 (``--est-group-s`` before the first). Then every model of every trained group plays the same episodes
 (Diffusion Policy's test seeds) in one graph (``ejax.sweep.evaluate_groups``). ``--reeval NAME GROUP
 "OVERRIDES"`` adds GROUP's trained models once more under inference-only overrides (the diffusion head
-with DDPM-100 beside its DDIM-10, say), at no training cost.
+with DDPM-100 beside its DDIM-10, say), at no training cost. ``--cache DIR`` keeps each trained group there
+(``sweep.train_group``'s cache_dir) and loads it when the same command runs again: a call cut off by its
+time limit, repeated on the still-warm machine, trains only the groups it had not.
 
 Writes DIR/group_sweep.json (one row per group x variant: score = mean max reward and success, each as a
 mean over seeds with a 95% t-interval across seeds and a pooled 95% interval; train seconds per group;
@@ -80,6 +82,8 @@ def main(argv=None) -> int:
   p.add_argument("--reeval", nargs=3, action="append", default=[], metavar=("NAME", "GROUP", "OVERRIDES"),
                  help="evaluate GROUP's trained models again as NAME with inference-only overrides "
                       "(e.g. model.inference=ddpm model.inference_steps=100)")
+  p.add_argument("--cache", default=None,
+                 help="directory keeping every trained group (a cut-off call, run again, goes on)")
   args = p.parse_args(argv)
   out = pathlib.Path(args.out)
   out.mkdir(parents=True, exist_ok=True)
@@ -96,15 +100,17 @@ def main(argv=None) -> int:
       print(f"== {name}: skipped ({left:.0f} s left, a group takes ~{slowest:.0f} s)", flush=True)
       continue
     cfg = config.apply_overrides(config.load(args.exp), base + overrides)
-    g = sweep.train_group(cfg, seeds=args.seeds, scalars=scalars, name=name)
+    g = sweep.train_group(cfg, seeds=args.seeds, scalars=scalars, name=name, cache_dir=args.cache)
     slowest = g.seconds["train_s"] if not trained else max(slowest, g.seconds["train_s"])
     trained.append(g)
     final = g.loss_CxK[-1]
     (out / "trained.json").write_text(json.dumps(  # what is done so far, should the call end early
         [{"group": t.name, "variants": t.variants, "train_s": t.seconds["train_s"],
-          "final_loss": t.loss_CxK[-1].tolist()} for t in trained], indent=2))
+          "cached_models": t.seconds["cached_models"], "final_loss": t.loss_CxK[-1].tolist()}
+         for t in trained], indent=2))
+    cached = "; from the cache" if g.seconds["cached_models"] else ""
     print(f"== {name}: {len(g.variants)} models x {g.trainer.total_steps} steps in "
-          f"{g.seconds['train_s']:.0f} s (incl. compile); final loss per model "
+          f"{g.seconds['train_s']:.0f} s (incl. compile{cached}); final loss per model "
           f"{[round(float(x), 4) for x in final]}", flush=True)
   if not trained:
     raise SystemExit("no group trained inside the budget")

@@ -155,6 +155,33 @@ def test_generated_demos_are_cut_at_success_and_read_back(tmp_path, env):
       atol=1e-6)
   assert full.episode(0)["dones"].tolist() == [0, 0, 0, 1]
   assert back.num_episodes == 1
+  assert back.meta["env_args"]["ejax_generate"] == {"post_success_steps": 10}
+
+
+def test_training_on_a_file_cut_at_the_success_warns(tmp_path, env, capsys, monkeypatch):
+  """generate records how far past the first success its demos run; a file made before that record existed
+  (an ejax_env, no ejax_generate) trains with a warning saying how to make it again; robomimic's own files
+  (no ejax_env) and new ones train silently."""
+  from ejax.data import lowdim
+  ds, _ = generate.successful_episodes(_fake_trace(), np.array([1.0, 0.0, 1.0]), np.array([4, 6, 5]), num=5)
+  monkeypatch.setattr(generate, "generate", lambda *a, **k: (ds, env, {"post_success": k["post_success"]}))
+  assert generate.main(["--task", "lift", "--num", "2", "--post-success-steps", "3",
+                        "--out", str(tmp_path / "new.hdf5")]) == 0
+  new = robomimic_hdf5.read(tmp_path / "new.hdf5", ["object"]).meta["env_args"]
+  assert new["ejax_generate"] == {"post_success_steps": 3}
+  old = {k: v for k, v in new.items() if k != "ejax_generate"}
+  capsys.readouterr()
+  assert not lowdim.warn_if_cut_at_success("new.hdf5", new)
+  assert not lowdim.warn_if_cut_at_success("real.hdf5", {"env_name": "Lift", "env_kwargs": {}})
+  assert not lowdim.warn_if_cut_at_success("none.hdf5", None) and capsys.readouterr().err == ""
+  assert lowdim.warn_if_cut_at_success("old.hdf5", old)
+  assert "old.hdf5" in (err := capsys.readouterr().err) and "python -m ejax.data.generate --task lift" in err
+  robomimic_hdf5.write(tmp_path / "old.hdf5", ds, env_args=old, masks=generate.split_masks(2, seed=0))
+  data_cfg = config.load("lift:smoke").data
+  with data_cfg.unlocked():
+    data_cfg.path, data_cfg.obs_keys, data_cfg.filter_key = str(tmp_path / "old.hdf5"), ("object",), ""
+  lowdim.read(data_cfg)
+  assert "was generated before" in capsys.readouterr().err  # the training reader says it
 
 
 def test_generate_cli_rejects_unknown_task(tmp_path, capsys):

@@ -7,7 +7,8 @@ stops once every episode is done), prints the expert's success rate over all of 
 envs/robomimic/README.md), keeps the first `num` successful episodes, each running POST_SUCCESS_STEPS (10)
 steps past its first success, the expert going on (`--post-success-steps 0` cuts each at it, as robomimic's
 demos are), and writes them with ejax.data.robomimic_hdf5.write: data/demo_i/{actions, rewards, dones,
-states, obs/<key>}, mask/train and mask/valid (a seeded 90/10 split), env_args.
+states, obs/<key>}, mask/train and mask/valid (a seeded 90/10 split), env_args (with ``ejax_generate``:
+the post-success steps; training on an older file without it, whose demos stop at the success, warns).
 states[t] = [time, qpos, qvel] of the simulator before action t (robosuite's flattened state layout).
 Each demo also holds actions_abs (T, 10): the goal pose each delta action set, as absolute actions
 (ejax.data.abs_actions; what the `abs` experiment variants train on).
@@ -106,9 +107,12 @@ def successful_episodes(trace: dict, success_N: np.ndarray, length_N: np.ndarray
   return episodes_lib.from_episodes(eps, "generated"), kept
 
 
-def env_args(task: str, env) -> dict:
+def env_args(task: str, env, post_success: int = POST_SUCCESS_STEPS) -> dict:
+  """robomimic's env_args for a generated file, and ``ejax_generate``: how the demos were cut (robomimic
+  reads env_name, type and env_kwargs only)."""
   return {
     "env_name": ROBOSUITE_NAMES.get(task, task), "type": 1,
+    "ejax_generate": {"post_success_steps": int(post_success)},
     "env_kwargs": {
       "ejax_env": task, "robots": ["Panda"], "control_freq": 20, "horizon": env.max_steps,
       "controller_configs": {"type": "OSC_POSE", "kp": 150, "damping_ratio": 1, "input_max": 1,
@@ -224,7 +228,7 @@ def main(argv=None) -> int:
           f"raise --attempts", file=sys.stderr)
     return 1
   masks = split_masks(args.num, args.seed)
-  robomimic_hdf5.write(args.out, ds, env_args=env_args(args.task, env), masks=masks)
+  robomimic_hdf5.write(args.out, ds, env_args=env_args(args.task, env, args.post_success_steps), masks=masks)
   print(f"wrote {ds.num_episodes} demos ({ds.num_steps} steps) to {args.out}")
   if args.summary:
     with open(args.summary, "w") as f:

@@ -26,6 +26,8 @@ validation step at all.
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 
 from ejax.data import augment, errors, normalize, obs_spec, robomimic_hdf5, sequence, split, windows
@@ -36,6 +38,20 @@ _NORMALISED_TOL = 1e-5  # float32 rounding of x * scale + offset at the range en
 
 def _get(cfg, name: str, default=None):
   return getattr(cfg, name, default)
+
+
+def warn_if_cut_at_success(path, env_args: dict | None) -> bool:
+  """Files from ``python -m ejax.data.generate`` before 2026-12-20 (env_kwargs name an ``ejax_env``, no
+  ``ejax_generate`` entry) stop each demo at its first success; the arm tasks' defaults were measured on
+  demos that run 10 steps past it. Says so on stderr, and returns whether it did."""
+  kwargs = (env_args or {}).get("env_kwargs") or {}
+  if "ejax_env" not in kwargs or "ejax_generate" in env_args:
+    return False
+  task = kwargs["ejax_env"]
+  print(f"warning: {path} was generated before demonstrations ran past their first success (2026-12-20); "
+        f"the {task} defaults were measured on ones that do (benchmarks/RESULTS.md): make it again with "
+        f"python -m ejax.data.generate --task {task} --num 200 --out FILE", file=sys.stderr)
+  return True
 
 
 def read(cfg) -> tuple[episodes_lib.Dataset, dict[str, np.ndarray], np.ndarray]:
@@ -59,6 +75,7 @@ def read(cfg) -> tuple[episodes_lib.Dataset, dict[str, np.ndarray], np.ndarray]:
     action_key = cfg.action_key or "actions"
     ds = robomimic_hdf5.read(cfg.path, keys, action_key=action_key,
                              filter_key=_get(cfg, "filter_key") or None)
+    warn_if_cut_at_success(cfg.path, ds.meta.get("env_args"))
     obs = {k: ds.data[f"obs/{k}"] for k in keys}
     act = ds.data["actions"]
   else:

@@ -160,7 +160,7 @@ def test_heads_chart_joins_runs_with_their_latency_rows(tmp_path):
     chart.main(["--latency", str(latency), *runs, "--out", str(tmp_path / "heads2")])
 
 
-def test_group_sweep_trains_variants_in_one_graph_and_evaluates_them(tmp_path, pusht_zarr, monkeypatch):
+def test_group_sweep_trains_variants_in_one_graph_and_evaluates_them(tmp_path, pusht_zarr):
   gs = script("group_sweep")
   assert gs.parse_scalars("optim.lr=1e-4,3e-4 loss.alpha=1,2") == {"optim.lr": (1e-4, 3e-4),
                                                                   "loss.alpha": (1.0, 2.0)}
@@ -179,6 +179,7 @@ def test_group_sweep_trains_variants_in_one_graph_and_evaluates_them(tmp_path, p
   gs.main(base + groups + ["--cache", str(tmp_path / "cache")])
   out = record(tmp_path / "group_sweep.json")
   trained = json.loads((tmp_path / "trained.json").read_text())
+  # one file per group in the cache (train_group's; loading them back: tests/test_sweep.py)
   assert [t["cached_models"] for t in trained] == [0, 0] and len(list((tmp_path / "cache").iterdir())) == 2
   assert [(r["label"], r["head"], r["sampler"]) for r in out["rows"]] == [
       ("base lr=0.0001", "energy", "one-pass"), ("base lr=0.003", "energy", "one-pass"),
@@ -195,19 +196,9 @@ def test_group_sweep_trains_variants_in_one_graph_and_evaluates_them(tmp_path, p
   chart = json.loads((tmp_path / "h.json").read_text())["rows"]
   assert [(r["sampler"], r["latency_median_ms"], r["success"]) for r in chart] == [
       (r["sampler"], m, r["success"]) for r, m in zip(out["rows"], (0.3, 0.3, 1.0, 0.5))]
-  rows = out["rows"]
   out["rows"] = out["rows"][:2]
   assert all(r["episodes"] == 2 and r["steps"] == 10 and 0 <= r["max_reward"] <= 1 for r in out["rows"])
   assert out["rows"][0]["final_loss"] != out["rows"][1]["final_loss"]  # the learning rate was used
-
-  def no_training(*args, **kwargs):
-    raise AssertionError("trained although every group is cached")
-  monkeypatch.setattr(gs.sweep, "make_group_train", no_training)
-  gs.main(base + groups + ["--cache", str(tmp_path / "cache")])  # the same call again: nothing to train
-  assert [t["cached_models"] for t in json.loads((tmp_path / "trained.json").read_text())] == [2, 1]
-  again = record(tmp_path / "group_sweep.json")["rows"]
-  assert [(r["label"], r["success"], r["final_loss"]) for r in again] == [
-      (r["label"], r["success"], r["final_loss"]) for r in rows]
 
 
 def test_chunk_coherence_rows(tmp_path):

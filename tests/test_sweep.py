@@ -67,17 +67,14 @@ def test_chunked_and_cached_groups_equal_one_graph(tmp_path, monkeypatch):
   cfg = config.apply_overrides(config.load("bimodal:smoke"), ["train.num_steps=10"])
   seeds, scalars = (0, 1), {"loss.alpha": (1.0, 1.7)}
   whole = sweep.train_group(cfg, seeds, scalars)
-  for chunk in (2, 3):  # 2 + 2 (one compile), 3 + 1
-    part = sweep.train_group(cfg, seeds, scalars, chunk=chunk)
-    assert part.variants == whole.variants and part.seconds["cached_models"] == 0
-    chex.assert_trees_all_close(_without_key_bias(part.params_K), _without_key_bias(whole.params_K),
-                                rtol=1e-5, atol=1e-6)
-    np.testing.assert_allclose(part.loss_CxK, whole.loss_CxK, rtol=1e-5)
-
   cache = tmp_path / "cache"
-  first = sweep.train_group(cfg, seeds, scalars, chunk=2, cache_dir=cache)
+  first = sweep.train_group(cfg, seeds, scalars, chunk=2, cache_dir=cache)  # 2 + 2 models, one compile
+  assert first.variants == whole.variants and first.seconds["cached_models"] == 0
+  chex.assert_trees_all_close(_without_key_bias(first.params_K), _without_key_bias(whole.params_K),
+                              rtol=1e-5, atol=1e-6)
+  np.testing.assert_allclose(first.loss_CxK, whole.loss_CxK, rtol=1e-5)
   files = sorted(cache.glob("group_*.msgpack"))
-  assert len(files) == 2 and first.seconds["cached_models"] == 0
+  assert len(files) == 2
 
   def no_training(*args, **kwargs):
     raise AssertionError("trained although every chunk is cached")

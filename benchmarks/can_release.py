@@ -42,12 +42,10 @@ def release_stats(can_pos_TxNx3, eef_end_Nx3, grip_TxN, length_N) -> dict[str, n
   pos, length = np.asarray(can_pos_TxNx3, np.float64), np.asarray(length_N)
   live = np.arange(pos.shape[0])[:, None] < length[None, :]
   inq = in_quadrant(pos) & live
-  end = np.maximum(length - 1, 0)
-  n = np.arange(pos.shape[1])
-  return {"in_quadrant_ever": inq.any(0), "in_quadrant_end": inq[end, n],
+  return {"in_quadrant_ever": inq.any(0), "in_quadrant_end": task.at_end(inq, length),
           "first_in_quadrant_t": np.where(inq.any(0), inq.argmax(0), -1),
-          "eef_can_end_m": np.linalg.norm(np.asarray(eef_end_Nx3) - pos[end, n], axis=-1),
-          "grip_end": np.asarray(grip_TxN)[end, n]}
+          "eef_can_end_m": np.linalg.norm(np.asarray(eef_end_Nx3) - task.at_end(pos, length), axis=-1),
+          "grip_end": task.at_end(grip_TxN, length)}
 
 
 def by_outcome(per: dict, success_N) -> dict:

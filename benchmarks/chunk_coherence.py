@@ -49,6 +49,7 @@ def main(argv=None) -> int:
   p.add_argument("--chunks", type=int, default=2000)
   p.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
   p.add_argument("--out", default="benchmarks/results/chunk_coherence.json")
+  started = report.git_commit()  # the commit this run started from
   args = p.parse_args(argv)
   rows = []
   with tempfile.TemporaryDirectory() as tmp:
@@ -59,7 +60,7 @@ def main(argv=None) -> int:
             f"{r['independent_steps_would_give']:.3f}), first step on mode 0 {r['first_step_mode0']:.3f} "
             f"(data {r['data_mode0']:.2f}), steps on a mode {r['steps_on_a_mode']:.3f}", flush=True)
   argv = sys.argv[1:] if argv is None else argv
-  report.write_benchmark(args.out, rows, "benchmarks/chunk_coherence.py", argv)
+  report.write_benchmark(args.out, rows, "benchmarks/chunk_coherence.py", argv, commit=started)
   return 0
 
 

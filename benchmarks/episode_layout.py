@@ -73,6 +73,7 @@ def main(argv=None) -> int:
   ap.add_argument("--seed-start", type=int, default=100000)
   ap.add_argument("--tol", type=float, default=1e-3, help="state difference that counts as diverged")
   ap.add_argument("--out", type=pathlib.Path, required=True)
+  started = report.git_commit()  # the commit this run started from
   args = ap.parse_args(argv)
   if not 0 < args.small < args.large:
     print(f"error: need 0 < --small < --large, got {args.small} and {args.large}", file=sys.stderr)
@@ -87,9 +88,9 @@ def main(argv=None) -> int:
         record=n, noise_scale_K=[noise])
     runs.append((res[0], trace))
   rows = compare(runs[0], runs[1], args.tol)
-  report.write_benchmark(str(args.out), rows, "benchmarks/episode_layout.py", argv, ckpt=args.ckpt,
-                         step=rec["step"], noise_scale=noise, max_steps=max_steps, small=args.small,
-                         large=args.large, tol=args.tol, totals=totals(rows))
+  report.write_benchmark(str(args.out), rows, "benchmarks/episode_layout.py", argv, commit=started,
+                         ckpt=args.ckpt, step=rec["step"], noise_scale=noise, max_steps=max_steps,
+                         small=args.small, large=args.large, tol=args.tol, totals=totals(rows))
   print(totals(rows))
   return 0
 

@@ -28,6 +28,7 @@ def main(argv=None) -> int:
   p.add_argument("--episodes", type=int, nargs="+", default=[1000, 10000])
   p.add_argument("--repeats", type=int, default=3)
   p.add_argument("--out", default="benchmarks/results/eval_throughput.json")
+  started = report.git_commit()  # the commit this run started from
   args = p.parse_args(argv)
   cfg = config.apply_overrides(config.load(args.exp), args.overrides)
   env = evaluate.make_env(cfg)  # pusht_image: frames rendered in the graph, the ResNet in the loop
@@ -54,7 +55,7 @@ def main(argv=None) -> int:
                  "nonfinite": int(np.sum(np.asarray(results["nonfinite"]) > 0))})
     print(f"{n} episodes x {cfg.eval.max_steps} steps: compile {compile_s:.1f} s, run {wall:.2f} s "
           f"({n / wall:.0f} episodes/s, {steps / wall / 1e6:.2f} M env steps/s)", flush=True)
-  report.write_benchmark(args.out, rows, "benchmarks/eval_throughput.py", sys.argv[1:])
+  report.write_benchmark(args.out, rows, "benchmarks/eval_throughput.py", sys.argv[1:], commit=started)
   return 0
 
 

@@ -94,6 +94,7 @@ def main(argv=None) -> int:
   p.add_argument("--augment", default=None,
                  help="the evaluated run's data.augment (default: the pusht experiment's); \"\" for none")
   p.add_argument("--out", default=None, help="write the rows as JSON here")
+  started = report.git_commit()  # the commit this run started from
   args = p.parse_args(argv)
   cfg = config.load("pusht")
   if args.augment is not None:
@@ -113,7 +114,7 @@ def main(argv=None) -> int:
       last = r["by"]
     print(f"  {r['bin']:50s} {r['episodes']:8d} {r['score']:6.3f} {r['never_scored']:12.3f}")
   argv = sys.argv[1:] if argv is None else argv
-  report.write_benchmark(args.out, rows, "benchmarks/failure_starts.py", argv,
+  report.write_benchmark(args.out, rows, "benchmarks/failure_starts.py", argv, commit=started,
                          episodes_csv=str(args.episodes), augment=cfg.data.augment)
   return 0
 

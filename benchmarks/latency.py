@@ -131,6 +131,7 @@ def main(argv=None) -> int:
   p.add_argument("--variants", nargs="+", default=["jit"], choices=VARIANTS)
   p.add_argument("--out", default="benchmarks/results/latency.json")
   p.add_argument("--profile", type=pathlib.Path, default=None, help="trace some calls into this directory")
+  started = report.git_commit()  # the commit this run started from
   args = p.parse_args(argv)
   rows = [floor(args.calls)]
   print(f"launch floor: median {rows[0]['median_ms']:.3f} ms", flush=True)
@@ -144,7 +145,7 @@ def main(argv=None) -> int:
           print(f"{head:9s} {r['sampler']:9s} {dtype:9s} {r['variant']:10s} {r['attention_impl']:5s} "
                 f"{r['params'] / 1e6:6.2f} M "
                 f"params: median {r['median_ms']:.3f} ms, p99 {r['p99_ms']:.3f} ms", flush=True)
-  report.write_benchmark(args.out, rows, "benchmarks/latency.py", sys.argv[1:], batch=1)
+  report.write_benchmark(args.out, rows, "benchmarks/latency.py", sys.argv[1:], commit=started, batch=1)
   return 0
 
 

@@ -170,6 +170,7 @@ def main(argv=None) -> int:
                  "paired comparison")
   p.add_argument("--paired-noise", action="store_true", help="each episode's policy noise from its seed, "
                  "the same on both sides")
+  started = report.git_commit()  # the commit this run started from
   args = p.parse_args(argv)
   cfg = config.apply_overrides(config.load(args.exp), args.overrides + [f"eval.max_steps={args.max_steps}"])
   env = evaluate.make_env(cfg)
@@ -234,7 +235,7 @@ def main(argv=None) -> int:
           f"{c['ejax']:.3f} - {c['peer']:.3f} = {c['diff']:+.3f} (95% CI {c['diff_ci95'][0]:+.3f} to "
           f"{c['diff_ci95'][1]:+.3f}); score correlation {paired['score_corr']:.3f}", flush=True)
   argv = sys.argv[1:] if argv is None else argv
-  report.write_benchmark(args.out, [row], "benchmarks/peer_gym_pusht.py", argv)
+  report.write_benchmark(args.out, [row], "benchmarks/peer_gym_pusht.py", argv, commit=started)
   return 0
 
 

@@ -112,6 +112,7 @@ def main(argv=None) -> int:
   ap.add_argument("--every", type=int, default=5, help="a state every N steps of a demonstration")
   ap.add_argument("--demos", type=int, default=60, help="first N demonstrations of the train mask")
   ap.add_argument("--out", type=pathlib.Path, required=True)
+  started = report.git_commit()  # the commit this run started from
   args = ap.parse_args(argv)
   quats = obs_spec.parse_all(tuple(args.quat or ROBOMIMIC_QUATS))
   loaded = [policy_lib.load(c) for c in args.ckpt]
@@ -146,7 +147,7 @@ def main(argv=None) -> int:
       print(f"  {spec}: negate all {a['median']:.3f} (p90 {a['p90']:.3f}), last step {last['median']:.3f} "
             f"(p90 {last['p90']:.3f})", file=sys.stderr)
   report.write_benchmark(str(args.out), rows, "benchmarks/quat_sign.py",
-                         list(sys.argv[1:] if argv is None else argv),
+                         list(sys.argv[1:] if argv is None else argv), commit=started,
                          runs=runs, hdf5=path, every=args.every, demos=args.demos)
   return 0
 

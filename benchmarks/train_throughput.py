@@ -71,6 +71,7 @@ def main(argv=None) -> int:
   p.add_argument("--calls", type=int, default=20)
   p.add_argument("--out", default="benchmarks/results/train_throughput.json")
   p.add_argument("--profile", type=pathlib.Path, default=None, help="trace a few calls into this directory")
+  started = report.git_commit()  # the commit this run started from
   args = p.parse_args(argv)
   rows = []
   for dtype in args.dtypes:
@@ -79,7 +80,7 @@ def main(argv=None) -> int:
     r = rows[-1]
     print(f"{dtype:9s} batch {r['batch_size']}: {r['steps_per_s']:.1f} steps/s, "
           f"{r['samples_per_s']:.0f} samples/s (first call {r['first_call_s']:.1f} s)", flush=True)
-  report.write_benchmark(args.out, rows, "benchmarks/train_throughput.py", sys.argv[1:])
+  report.write_benchmark(args.out, rows, "benchmarks/train_throughput.py", sys.argv[1:], commit=started)
   return 0
 
 

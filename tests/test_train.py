@@ -141,3 +141,22 @@ def test_report_names_the_commit_the_run_started_from(tmp_path, monkeypatch):
   report.write(tmp_path, {"exp": "x", "commit": "ccc3333"})
   rep = json.loads((tmp_path / "report.json").read_text())
   assert rep["commit"] == "ccc3333" and "commit_at_end" not in rep
+
+
+def test_benchmark_records_name_the_commit_their_script_started_from(tmp_path, monkeypatch):
+  """Benchmark JSON: the commit given (the script's start) and, where the tree moved, the one at the end; every
+  benchmark script takes its start commit before it runs and passes it."""
+  import pathlib
+  import re
+
+  from ejax import report
+  monkeypatch.setattr(report, "git_commit", lambda repo=None: "bbb2222")
+  rec = report.write_benchmark(str(tmp_path / "b.json"), [], "benchmarks/x.py", ["--a"], commit="aaa1111")
+  assert (rec["commit"], rec["commit_at_end"]) == ("aaa1111", "bbb2222")
+  assert json.loads((tmp_path / "b.json").read_text())["command"] == "python benchmarks/x.py --a"
+  assert "commit_at_end" not in report.write_benchmark(None, [], "x.py", [], commit="bbb2222")
+  assert report.write_benchmark(None, [], "x.py", [])["commit"] == "bbb2222"
+  scripts = sorted(pathlib.Path(__file__).parents[1].glob("benchmarks/*.py"))
+  calls = {p.name: re.findall(r"report\.write_benchmark\(.*?\)\n", p.read_text(), re.S) for p in scripts}
+  calls = {name: found for name, found in calls.items() if found}
+  assert len(calls) >= 8 and all("commit=started" in c for found in calls.values() for c in found), calls

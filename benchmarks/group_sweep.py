@@ -84,6 +84,7 @@ def main(argv=None) -> int:
                       "(e.g. model.inference=ddpm model.inference_steps=100)")
   p.add_argument("--cache", default=None,
                  help="directory keeping every trained group (a cut-off call, run again, goes on)")
+  started = report.git_commit()  # the commit this run started from
   args = p.parse_args(argv)
   out = pathlib.Path(args.out)
   out.mkdir(parents=True, exist_ok=True)
@@ -144,7 +145,7 @@ def main(argv=None) -> int:
   print(f"evaluation: {models} models x {args.episodes} episodes in one graph, {timing['run_s']:.1f} s "
         f"after a {timing['compile_s']:.1f} s compile", flush=True)
   summary = {"rows": rows, "skipped": skipped, "eval": timing, "episodes": args.episodes,
-             "seeds": args.seeds, "device": report.device_name(), "commit": report.git_commit()}
+             "seeds": args.seeds, "device": report.device_name(), **report.commits(started)}
   argv = sys.argv[1:] if argv is None else argv
   summary["command"] = "python benchmarks/group_sweep.py " + shlex.join(argv)
   (out / "group_sweep.json").write_text(json.dumps(summary, indent=2, default=float))

@@ -31,6 +31,7 @@ def main(argv=None) -> int:
   p.add_argument("--run", nargs=2, action="append", metavar=("NAME", "OVERRIDES"), required=True)
   p.add_argument("--budget-s", type=float, default=540.0)
   p.add_argument("--est-run-s", type=float, default=90.0, help="skip a run if less than this is left")
+  started = report.git_commit()  # the commit this run started from
   args = p.parse_args(argv)
   out = pathlib.Path(args.out)
   out.mkdir(parents=True, exist_ok=True)
@@ -56,7 +57,7 @@ def main(argv=None) -> int:
     print(f"== {name}: score {rows[-1]['score']:.3f} success {rows[-1]['success']:.3f} "
           f"(best-3 {rows[-1]['protocol_score']}) in {rows[-1]['wall_s']:.0f} s", flush=True)
     (out / "sweep.json").write_text(json.dumps({"rows": rows, "device": report.device_name(),
-                                                "commit": report.git_commit(), "base": args.base}, indent=2))
+                                                **report.commits(started), "base": args.base}, indent=2))
   return 0
 
 

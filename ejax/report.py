@@ -39,7 +39,7 @@ def write_benchmark(path: str | None, rows: list[dict], script: str, argv: list[
   """A benchmark's JSON record: its rows plus card, commit and the command that produced them. ``commit``,
   where given, is the one the script started from (``git_commit()`` at the top of its main): a CPU benchmark
   can outlast a commit, and then ``commit_at_end`` says where the tree ended, as ``write`` does for a run."""
-  out = {"rows": rows, "device": device_name(), **_commits(commit),
+  out = {"rows": rows, "device": device_name(), **commits(commit),
          "command": f"python {script} " + " ".join(argv), **extra}
   if path:
     pathlib.Path(path).parent.mkdir(parents=True, exist_ok=True)
@@ -47,7 +47,7 @@ def write_benchmark(path: str | None, rows: list[dict], script: str, argv: list[
   return out
 
 
-def _commits(started: str | None) -> dict:
+def commits(started: str | None) -> dict:
   """{"commit": the start (or now, where none is given)}, plus "commit_at_end" where the tree has moved."""
   now = git_commit()
   return {"commit": started or now, **({"commit_at_end": now} if started and started != now else {})}
@@ -88,7 +88,7 @@ def write(workdir: pathlib.Path, summary: dict) -> None:
   """report.json and report.md. ``summary["commit"]``, where given, is the commit the run started from;
   where the tree has moved since, ``commit_at_end`` says where it ended (a run of tens of minutes can
   outlast a commit)."""
-  summary = dict(summary, **_commits(summary.get("commit")), device=device_name(),
+  summary = dict(summary, **commits(summary.get("commit")), device=device_name(),
                  python=platform.python_version(), jax=jax.__version__)
   (workdir / "report.json").write_text(json.dumps(summary, indent=2))
   lines = [f"# {summary.get('exp', workdir.name)}", "",

@@ -144,8 +144,8 @@ def test_report_names_the_commit_the_run_started_from(tmp_path, monkeypatch):
 
 
 def test_benchmark_records_name_the_commit_their_script_started_from(tmp_path, monkeypatch):
-  """Benchmark JSON: the commit given (the script's start) and, where the tree moved, the one at the end; every
-  benchmark script takes its start commit before it runs and passes it."""
+  """Benchmark JSON: the commit given (the script's start) and, where the tree moved, the one at the end;
+  every benchmark script takes its start commit before it runs and passes it."""
   import pathlib
   import re
 
@@ -160,3 +160,5 @@ def test_benchmark_records_name_the_commit_their_script_started_from(tmp_path, m
   calls = {p.name: re.findall(r"report\.write_benchmark\(.*?\)\n", p.read_text(), re.S) for p in scripts}
   calls = {name: found for name, found in calls.items() if found}
   assert len(calls) >= 8 and all("commit=started" in c for found in calls.values() for c in found), calls
+  at_end = [p.name for p in scripts if '"commit": report.git_commit()' in p.read_text()]
+  assert at_end == ["env_throughput.py"], at_end  # its header is written before the run

@@ -10,6 +10,9 @@ export PUSHT_HDF5="--set data.format=robomimic_hdf5 --set data.path=.devdata/pus
 export PUSHT_IMAGE_HDF5="$PUSHT_HDF5 --set data.image_key=img"
 # the same demonstrations without frames (.devlow/, for calls that also carry gym-pusht's wheels)
 export PUSHT_LOWDIM_HDF5="--set data.format=robomimic_hdf5 --set data.path=.devlow/pusht_lowdim.hdf5 --set data.action_key=actions"
+# for low-dim rows that take either file: the one without frames where it was carried, else the full one
+PUSHT_LOWDIM_ANY=$PUSHT_HDF5; [ -f .devlow/pusht_lowdim.hdf5 ] && PUSHT_LOWDIM_ANY=$PUSHT_LOWDIM_HDF5
+export PUSHT_LOWDIM_ANY
 # what every device call does first: the host's commit (passed as $1 of the sourcing script; the tree travels
 # without .git), a clock for its log, the card
 export EJAX_COMMIT=${1:-${EJAX_COMMIT:-unknown}}

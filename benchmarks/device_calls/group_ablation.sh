@@ -18,7 +18,7 @@
 # or [".whl", ".devdata"]: the same arrays with frames):
 #   timeout 585 bash benchmarks/device_calls/group_ablation.sh COMMIT 2>&1 | tee $OUT/log; bash benchmarks/device_calls/pack.sh NAME
 source benchmarks/device_env.sh || exit 1
-DATA=$PUSHT_HDF5; [ -f .devlow/pusht_lowdim.hdf5 ] && DATA=$PUSHT_LOWDIM_HDF5
+DATA=$PUSHT_LOWDIM_ANY
 B="$DATA --set model.compute_dtype=bfloat16 --set train.num_steps=${STEPS:-3000}"
 python benchmarks/group_sweep.py --out runs/groups --seeds ${SEEDS:-0 1} --episodes ${EPISODES:-1000} \
   --budget-s ${TRAIN_S:-430} --est-group-s 120 --cache runs/gcache --base "$B" --group base "" "" \

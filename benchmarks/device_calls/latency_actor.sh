@@ -36,7 +36,7 @@ python benchmarks/latency.py --exp pusht_image --heads energy --dtypes bfloat16 
   --set model.attention_impl=cudnn --calls 300 --profile $R/prof_image --out $R/latency_image_cudnn.json
 fi
 if want train; then
-DATA=$PUSHT_HDF5; [ -f .devdata/pusht.hdf5 ] || DATA=$PUSHT_LOWDIM_HDF5  # the low-dim rows need no frames
+DATA=$PUSHT_LOWDIM_ANY
 el train
 python benchmarks/train_throughput.py --exp pusht $DATA --dtypes bfloat16 --calls 30 --profile $R/prof_train \
   --out $R/train_throughput.json

@@ -34,6 +34,7 @@ import dataclasses
 import json
 import math
 import pathlib
+import shlex
 import sys
 import time
 from collections.abc import Callable
@@ -43,7 +44,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ejax import policy as policy_lib
-from ejax import sharding
+from ejax import report, sharding
 
 # (params, obs_hist_NxTxO, key) -> (N, Ta, A) actions to execute, env units
 ActFn = Callable[[object, jax.Array, jax.Array], jax.Array]
@@ -332,11 +333,12 @@ def parse_args(argv):
   return args
 
 
-def write_diagnosis(args, env, results: dict, trace: dict, episodes: int, k: int, ta: int) -> None:
-  from ejax import diagnose, report
+def write_diagnosis(args, env, results: dict, trace: dict, episodes: int, k: int, ta: int,
+                    commit: str) -> None:
+  from ejax import diagnose
   seeds_N = np.arange(args.seed_start, args.seed_start + episodes)
   caption = (f"{args.ckpt[0]}, noise {args.noise_scale[0]}, K {k}, Ta {ta}, {episodes} episodes from seed "
-             f"{args.seed_start}; {report.device_name()}, commit {report.git_commit()}")
+             f"{args.seed_start}; {report.device_name()}, commit {commit}")
   summary = diagnose.write(args.diagnose, env, seeds_N, initial_states(episodes, args.seed_start, env),
                            results, trace, args.videos, caption)
   counts = ", ".join(f"{name} {n}" for name, n in summary["bands"].items())
@@ -345,6 +347,7 @@ def write_diagnosis(args, env, results: dict, trace: dict, episodes: int, k: int
 
 
 def main(argv=None) -> int:
+  started = report.git_commit()  # the code the evaluation starts from; the tree may move while it runs
   args = parse_args(argv)
   loaded = []
   for ckpt in args.ckpt:
@@ -388,7 +391,7 @@ def main(argv=None) -> int:
                                                    record=episodes if diagnose_here else 0)
       timings.append(dict(timing, inference_samples=k, action_steps=ta))
       if diagnose_here:
-        write_diagnosis(args, env, per_variant[0], trace, episodes, k, ta)
+        write_diagnosis(args, env, per_variant[0], trace, episodes, k, ta, started)
       for (ckpt, rec, scale, _), res in zip(runs, per_variant):
         s = summarize(res)
         rows.append({"ckpt": ckpt, "step": rec["step"], "noise_scale": scale, "inference_samples": k,
@@ -400,8 +403,10 @@ def main(argv=None) -> int:
       print(f"{len(runs)} variant(s) x {episodes} episodes in one graph (K = {k}, Ta = {ta}): compile "
             f"{timing['compile_s']:.1f} s, run {timing['run_s']:.2f} s")
   if args.out:
-    pathlib.Path(args.out).write_text(json.dumps({"rows": rows, "timing": timings[0], "timings": timings},
-                                                 indent=2))
+    pathlib.Path(args.out).write_text(json.dumps(
+        {"rows": rows, "timing": timings[0], "timings": timings, "device": report.device_name(),
+         **report.commits(started), "command": "python -m ejax.evaluate " + shlex.join(argv or sys.argv[1:])},
+        indent=2))
   return 0
 
 

@@ -13,7 +13,7 @@ import pytest
 from conftest import benchmark_script
 from mcap.reader import make_reader
 
-from ejax import config, evaluate, policy, serve, train, train_eval
+from ejax import config, evaluate, policy, report, serve, train, train_eval
 from ejax.model import policy_net
 from envs.pusht import geometry
 
@@ -161,7 +161,10 @@ def test_evaluate_cli_builds_one_graph_per_samples_and_action_steps(trained, mon
                         "--samples", "1", "4", "--action-steps", "4", "8", "--max-steps", "7",
                         "--out", str(out)]) == 0
   assert graphs == [(1, 4, 2, 3), (1, 8, 2, 3), (4, 4, 2, 3), (4, 8, 2, 3)]
-  rows = json.loads(out.read_text())["rows"]
+  summary = json.loads(out.read_text())
+  assert summary["device"] == report.device_name() and summary["commit"] == report.git_commit()
+  assert summary["command"].startswith(f"python -m ejax.evaluate --ckpt {workdir} --episodes 3")
+  rows = summary["rows"]
   assert [(r["inference_samples"], r["action_steps"], r["noise_scale"]) for r in rows] == [
       (k, ta, s) for k in (1, 4) for ta in (4, 8) for s in (0.5, 1.0)]
   assert [r["max_reward"]["mean"] for r in rows[::2]] == pytest.approx([0.1, 0.2, 0.3, 0.4])  # graph order

@@ -75,6 +75,7 @@ def measure(cfg, calls: int, variants=("jit",), profile_dir: pathlib.Path | None
                                             jnp.uint8))
   sampler = policy_net.sampler_name(cfg.model)
   impl = cfg.model.get("attention_impl", "flax")
+  vs_flax = {} if impl == "flax" else {"max_abs_vs_flax": vs_flax_impl(net, params, net_obs)}
   rows = []
   for variant in variants:
     fn, args_list = _call(variant, cfg, pol, params, net_obs, env_obs, calls)
@@ -88,8 +89,18 @@ def measure(cfg, calls: int, variants=("jit",), profile_dir: pathlib.Path | None
                  "attention_impl": impl, "compute_dtype": cfg.model.compute_dtype,
                  "params": policy_net.count_params(params),
                  **_stats(times), "chunk": [cfg.data.horizon, action_dim],
-                 "executable_actions": cfg.data.n_action_steps})
+                 "executable_actions": cfg.data.n_action_steps, **vs_flax})
   return rows
+
+
+def vs_flax_impl(net, params, net_obs) -> float:
+  """Largest |difference| between the transformer's outputs z (B, H, D) under ``net``'s attention_impl and
+  under flax's, same weights and observation: the fast path computes the same (the heads' last layers start
+  at zero, so an untrained policy's chunk would not show a difference in z)."""
+  def encode(n):
+    fn = jax.jit(lambda p, o: n.apply({"params": p}, o, method=policy_net.PolicyNet.encode))
+    return fn(params, net_obs)
+  return float(jnp.abs(encode(net).astype(jnp.float32) - encode(net.clone(attention_impl="flax"))).max())
 
 
 def _call_once(fn, args):

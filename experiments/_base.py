@@ -33,7 +33,7 @@ def base_config() -> ml_collections.ConfigDict:
   # attention, no dropout and decay on everything (benchmarks/RESULTS.md, "Heads and DP-T's recipe")
   cfg.model.dropout = 0.01
   cfg.model.attention = "causal"      # full | causal | prefix | dpt (ejax/model/transformer.py)
-  cfg.model.attention_impl = "flax"   # flax | xla | cudnn: how it is computed (same parameters)
+  cfg.model.attention_impl = "flax"   # flax | xla | cudnn | pallas: how it is computed (same parameters)
   cfg.model.encoder_hidden = ()
   cfg.model.head = "energy"           # energy | mse | diffusion
   cfg.model.head_depth = 3

@@ -16,8 +16,10 @@ Pre-LayerNorm blocks (as DP-T and GPT-2). Which token may attend to which is a c
 How the attention is computed at inference is another choice (``attention_impl``), with the same parameters
 (flax's ``MultiHeadDotProductAttention``: query/key/value/out), so any checkpoint runs under any of them:
 ``flax`` (flax's own einsums and softmax), ``xla`` or ``cudnn`` (``jax.nn.dot_product_attention``; ``cudnn``
-is one fused cuDNN kernel per layer on the GPU, bf16/fp16 only). Training with attention dropout always
-takes flax's path: ``jax.nn.dot_product_attention`` has no dropout.
+is one fused cuDNN kernel per layer on the GPU, bf16/fp16 only), or ``pallas``: not just the attention but the
+whole stack, every block and the final LayerNorm, as one Pallas kernel (``fused_transformer``; for batch-1
+latency). Training with dropout always takes flax's path: ``jax.nn.dot_product_attention`` and the fused
+stack have no dropout.
 """
 
 from __future__ import annotations
@@ -29,8 +31,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ejax.model import fused_transformer
+
 ATTENTION_PATTERNS = ("full", "causal", "prefix", "dpt")
-ATTENTION_IMPLS = ("flax", "xla", "cudnn")
+ATTENTION_IMPLS = ("flax", "xla", "cudnn", "pallas")
 
 
 def attention_mask(pattern: str, num_obs_tokens: int, num_act_tokens: int) -> np.ndarray:
@@ -53,7 +57,7 @@ def attention_fn(impl: str, pattern: str, dtype=jnp.float32):
   lets the fused kernels take the causal mask as a flag instead of an (L, L) array; ``full`` needs no mask."""
   if impl not in ATTENTION_IMPLS:
     raise ValueError(f"unknown attention_impl {impl!r}; valid: {ATTENTION_IMPLS}")
-  if impl == "flax":
+  if impl in ("flax", "pallas"):  # pallas: flax's attention wherever the fused stack does not run
     return nn.dot_product_attention
   if impl == "cudnn" and jnp.dtype(dtype) == jnp.float32:
     raise ValueError("attention_impl='cudnn' needs model.compute_dtype bfloat16 (cuDNN's fused attention "
@@ -113,6 +117,9 @@ class Transformer(nn.Module):
   @nn.compact
   def __call__(self, x_BxLxD, mask_LxL, deterministic: bool = True):
     mask_LxL = jnp.asarray(mask_LxL)
+    if self.attention_impl == "pallas" and deterministic and not self.is_initializing():
+      packed = fused_transformer.pack(self.variables["params"], self.depth, self.dtype)
+      return fused_transformer.apply(packed, x_BxLxD, mask_LxL, self.num_heads, self.dtype)
     for i in range(self.depth):
       x_BxLxD = Block(self.width, self.num_heads, self.mlp_ratio, self.dropout, self.dtype,
                       self.attention_impl, self.pattern, name=f"block{i}")(x_BxLxD, mask_LxL, deterministic)

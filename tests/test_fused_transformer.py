@@ -1,0 +1,89 @@
+"""The fused Pallas transformer (Pallas's interpreter on the CPU): the same function as flax's stack, for
+every attention pattern, in fp32 and bf16, through PolicyNet, and its gradient."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from ejax.model import fused_transformer, policy_net, transformer
+
+
+def perturbed(params, scale=0.1):
+  """Init LayerNorms are (1, 0) and biases 0: nudge every leaf so that each one's role shows."""
+  leaves, tree = jax.tree.flatten(params)
+  keys = jax.random.split(jax.random.key(7), len(leaves))
+  return jax.tree.unflatten(tree, [x + scale * jax.random.normal(k, x.shape) for x, k in zip(leaves, keys)])
+
+
+def stacks(impl, dtype=jnp.float32):
+  return transformer.Transformer(depth=2, width=32, num_heads=2, mlp_ratio=4, dtype=dtype,
+                                 attention_impl=impl)
+
+
+@pytest.fixture(scope="module")
+def setup():
+  x_BxLxD = jax.random.normal(jax.random.key(0), (3, 18, 32))  # 18 tokens: padded to 32 inside
+  params = perturbed(stacks("flax").init(jax.random.key(1), x_BxLxD, np.ones((18, 18), bool))["params"])
+  return x_BxLxD, params
+
+
+@pytest.mark.parametrize("pattern", transformer.ATTENTION_PATTERNS)
+def test_fused_stack_is_flax_stack(setup, pattern):
+  x_BxLxD, params = setup
+  mask_LxL = transformer.attention_mask(pattern, 2, 16)
+  want = stacks("flax").apply({"params": params}, x_BxLxD, mask_LxL)
+  got = stacks("pallas").apply({"params": params}, x_BxLxD, mask_LxL)
+  np.testing.assert_allclose(got, want, atol=2e-5)
+  ref = fused_transformer.reference(fused_transformer.pack(params, 2, jnp.float32), x_BxLxD, mask_LxL)
+  np.testing.assert_allclose(ref, want, atol=2e-5)
+  # the mask reaches the kernel: the first token, which sees only itself under causal, differs from full
+  if pattern == "causal":
+    full = stacks("pallas").apply({"params": params}, x_BxLxD, transformer.attention_mask("full", 2, 16))
+    assert float(jnp.abs(full[:, 0] - got[:, 0]).max()) > 1e-2
+
+
+def test_fused_stack_in_bf16_is_as_close_to_fp32_as_flax_bf16(setup):
+  """bf16 matmul inputs, fp32 residual stream: no farther from the fp32 result than flax's own bf16 stack."""
+  x_BxLxD, params = setup
+  mask_LxL = transformer.attention_mask("dpt", 2, 16)
+  exact = stacks("flax").apply({"params": params}, x_BxLxD, mask_LxL)
+  flax_err = jnp.abs(stacks("flax", jnp.bfloat16).apply({"params": params}, x_BxLxD, mask_LxL) - exact).max()
+  fused = stacks("pallas", jnp.bfloat16).apply({"params": params}, x_BxLxD, mask_LxL)
+  assert fused.dtype == jnp.bfloat16
+  assert 0 < float(jnp.abs(fused - exact).max()) <= float(flax_err) * 1.5
+
+
+def test_fused_stack_gradient_is_flax_gradient(setup):
+  x_BxLxD, params = setup
+  mask_LxL = transformer.attention_mask("causal", 2, 16)
+
+  def loss(impl):
+    return lambda p, x: jnp.sum(jnp.sin(stacks(impl).apply({"params": p}, x, mask_LxL)))
+
+  want = jax.grad(loss("flax"), argnums=(0, 1))(params, x_BxLxD)
+  got = jax.jit(jax.grad(loss("pallas"), argnums=(0, 1)))(params, x_BxLxD)
+  jax.tree.map(lambda a, b: np.testing.assert_allclose(a, b, atol=5e-5), got, want)
+
+
+def test_policy_net_with_fused_stack_draws_the_same_chunks():
+  """PolicyNet(attention_impl='pallas'): same parameters (init under either), same chunk for the same key."""
+  net = policy_net.PolicyNet(action_dim=2, width=32, depth=2, num_heads=2, head_width=32, noise_dim=8,
+                             attention="dpt", attention_impl="pallas")
+  params = perturbed(policy_net.init_params(net, jax.random.key(0), obs_dim=5))
+  flax_net = net.clone(attention_impl="flax")
+  assert jax.tree.map(jnp.shape, params) == jax.tree.map(
+      jnp.shape, policy_net.init_params(flax_net, jax.random.key(0), obs_dim=5))
+  obs_BxTxO = jax.random.normal(jax.random.key(2), (4, 2, 5))
+  got = policy_net.sample(net, params, obs_BxTxO, jax.random.key(3), 3, "uniform_half")
+  want = policy_net.sample(flax_net, params, obs_BxTxO, jax.random.key(3), 3, "uniform_half")
+  assert got.shape == (3, 4, 16, 2)
+  np.testing.assert_allclose(got, want, atol=2e-5)
+
+
+def test_shapes_triton_cannot_tile_are_refused():
+  fused_transformer.check_shapes(256, 4, 1024)
+  with pytest.raises(ValueError, match="width / num_heads a power of two >= 16, got 8"):
+    fused_transformer.check_shapes(32, 4, 128)
+  with pytest.raises(ValueError, match="width a power of two >= 16, got 96"):
+    fused_transformer.check_shapes(96, 2, 384)

@@ -117,31 +117,35 @@ def test_causal_attention_blocks_future_tokens():
 @pytest.mark.parametrize("pattern", transformer.ATTENTION_PATTERNS)
 def test_attention_impls_share_parameters_and_outputs(pattern):
   """``attention_impl`` changes how attention is computed, not what: flax's parameters load unchanged and
-  ``jax.nn.dot_product_attention`` (the XLA path; cuDNN's needs a GPU) gives flax's z under every mask."""
-  nets = {impl: tiny_net(attention=pattern, attention_impl=impl) for impl in ("flax", "xla")}
+  ``jax.nn.dot_product_attention`` (the XLA path; cuDNN's needs a GPU) and the fused Pallas stack (in
+  Pallas's interpreter here) give flax's z under every mask."""
+  nets = {impl: tiny_net(attention=pattern, attention_impl=impl) for impl in ("flax", "xla", "pallas")}
   params = policy_net.init_params(nets["flax"], jax.random.key(0), obs_dim=4)
-  assert (jax.tree.structure(params)
-          == jax.tree.structure(policy_net.init_params(nets["xla"], jax.random.key(0), obs_dim=4)))
   obs = jax.random.normal(jax.random.key(1), (3, 2, 4))
   z = {impl: net.apply({"params": params}, obs, method=policy_net.PolicyNet.encode)
        for impl, net in nets.items()}
-  np.testing.assert_allclose(z["xla"], z["flax"], atol=2e-5)
-  # the mask still applies: moving later action tokens leaves the earlier outputs of a causal net alone
-  if pattern == "causal":
-    moved = dict(params, action_tokens=params["action_tokens"].at[5:].add(1.0))
-    z2 = nets["xla"].apply({"params": moved}, obs, method=policy_net.PolicyNet.encode)
-    np.testing.assert_allclose(z2[:, :5], z["xla"][:, :5], atol=1e-5)
-    assert not np.allclose(z2[:, 5:], z["xla"][:, 5:])
+  for impl in ("xla", "pallas"):
+    assert (jax.tree.structure(params)
+            == jax.tree.structure(policy_net.init_params(nets[impl], jax.random.key(0), obs_dim=4)))
+    np.testing.assert_allclose(z[impl], z["flax"], atol=2e-5)
+    # the mask still applies: moving later action tokens leaves the earlier outputs of a causal net alone
+    if pattern == "causal":
+      moved = dict(params, action_tokens=params["action_tokens"].at[5:].add(1.0))
+      z2 = nets[impl].apply({"params": moved}, obs, method=policy_net.PolicyNet.encode)
+      np.testing.assert_allclose(z2[:, :5], z[impl][:, :5], atol=1e-5)
+      assert not np.allclose(z2[:, 5:], z[impl][:, 5:])
 
 
 def test_attention_impl_keeps_dropout_in_training():
   """With attention dropout in training, every impl takes flax's path: the same key, the same result."""
-  nets = {impl: tiny_net(attention="causal", attention_impl=impl, dropout=0.3) for impl in ("flax", "xla")}
+  nets = {impl: tiny_net(attention="causal", attention_impl=impl, dropout=0.3)
+          for impl in ("flax", "xla", "pallas")}
   params = policy_net.init_params(nets["flax"], jax.random.key(0), obs_dim=4)
   obs = jax.random.normal(jax.random.key(1), (3, 2, 4))
   z = {impl: net.apply({"params": params}, obs, False, method=policy_net.PolicyNet.encode,
                        rngs={"dropout": jax.random.key(2)}) for impl, net in nets.items()}
   np.testing.assert_array_equal(z["xla"], z["flax"])
+  np.testing.assert_array_equal(z["pallas"], z["flax"])
 
 
 def test_attention_impl_rejects_bad_choices():

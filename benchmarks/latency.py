@@ -26,7 +26,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ejax import config, evaluate, policy, profiling, report, serve
-from ejax.model import policy_net
+from ejax.model import fused_transformer, policy_net
 
 # the diffusion head's rows: DP's PushT sampler and the fast one
 DIFFUSION_SAMPLERS = (["model.inference=ddpm", "model.inference_steps=100"],
@@ -76,6 +76,8 @@ def measure(cfg, calls: int, variants=("jit",), profile_dir: pathlib.Path | None
   sampler = policy_net.sampler_name(cfg.model)
   impl = cfg.model.get("attention_impl", "flax")
   vs_flax = {} if impl == "flax" else {"max_abs_vs_flax": vs_flax_impl(net, params, net_obs)}
+  if impl == "pallas":
+    vs_flax["pallas_tuning"] = fused_transformer.tuning()
   rows = []
   for variant in variants:
     fn, args_list = _call(variant, cfg, pol, params, net_obs, env_obs, calls)

@@ -17,6 +17,13 @@ if want pallas; then
 el latency fused pallas stack
 python benchmarks/latency.py --heads energy diffusion --dtypes bfloat16 --set model.attention_impl=pallas \
   --variants jit actor_const --calls 1000 --profile $R/prof_pallas --out $R/latency_pallas.json
+python benchmarks/latency.py --heads energy --dtypes bfloat16 --variants actor_const --calls 1000 \
+  --out $R/latency_pallas_flax_baseline.json   # the same machine's flax row, for the ratio
+for knobs in "4 3" "8 1" "4 1" "8 2"; do  # Triton warps and pipeline stages (default 8, 3)
+  set -- $knobs
+  EJAX_PALLAS_WARPS=$1 EJAX_PALLAS_STAGES=$2 python benchmarks/latency.py --heads energy --dtypes bfloat16 \
+    --set model.attention_impl=pallas --variants actor_const --calls 1000 --out $R/latency_pallas_w$1_s$2.json
+done
 fi
 if want actor; then
 el latency

@@ -16,6 +16,7 @@ are float32; matmul inputs are the compute dtype. Off the GPU the kernel runs in
 from __future__ import annotations
 
 import functools
+import os
 from typing import Any
 
 import jax
@@ -70,19 +71,20 @@ def _gelu(x):
   return 0.5 * x * (1.0 + jnp.tanh(np.sqrt(2.0 / np.pi) * (x + 0.044715 * x * x * x)))
 
 
-def _kernel(x_ref, bias_ref, *refs, depth: int, num_heads: int, dtype: Any):
+def _kernel(x_ref, bias_ref, *refs, depth: int, num_heads: int, dtype: Any, chunk: int):
   w = dict(zip(WEIGHTS, refs[:-1]))
   out_ref = refs[-1]
   head_dim = w["wq"].shape[-1]
   hidden = w["w1"].shape[-1]
-  chunk = min(MLP_CHUNK, hidden)
   scale = 1.0 / np.sqrt(head_dim)
   score_bias = bias_ref[...]
 
+  # heads and MLP chunks are loops (not unrolled) so that Triton pipelines the next weight tile's load
+  # behind this one's arithmetic (num_stages)
   def layer(i, x):
     h = _layer_norm(x, w["ln1_s"][i, :], w["ln1_b"][i, :]).astype(dtype)
-    attn = jnp.zeros_like(x)
-    for hd in range(num_heads):
+
+    def head(hd, attn):
       q = plgpu.dot(h, w["wq"][i, hd, :, :]) + w["bq"][i, hd, :][None, :]
       k = plgpu.dot(h, w["wk"][i, hd, :, :]) + w["bk"][i, hd, :][None, :]
       v = plgpu.dot(h, w["wv"][i, hd, :, :]) + w["bv"][i, hd, :][None, :]
@@ -90,18 +92,28 @@ def _kernel(x_ref, bias_ref, *refs, depth: int, num_heads: int, dtype: Any):
       p = jnp.exp(s - jnp.max(s, axis=-1, keepdims=True))
       p = p / jnp.sum(p, axis=-1, keepdims=True)
       o = plgpu.dot(p.astype(dtype), v.astype(dtype))
-      attn = attn + plgpu.dot(o.astype(dtype), w["wo"][i, hd, :, :])
-    x = x + attn + w["bo"][i, :][None, :]
+      return attn + plgpu.dot(o.astype(dtype), w["wo"][i, hd, :, :])
+
+    x = x + lax.fori_loop(0, num_heads, head, jnp.zeros_like(x)) + w["bo"][i, :][None, :]
     h = _layer_norm(x, w["ln2_s"][i, :], w["ln2_b"][i, :]).astype(dtype)
-    mlp = jnp.zeros_like(x)
-    for c in range(hidden // chunk):
+
+    def mlp_chunk(c, mlp):
       cols = pl.ds(c * chunk, chunk)
       a = _gelu(plgpu.dot(h, w["w1"][i, :, cols]) + w["b1"][i, cols][None, :])
-      mlp = mlp + plgpu.dot(a.astype(dtype), w["w2"][i, cols, :])
-    return x + mlp + w["b2"][i, :][None, :]
+      return mlp + plgpu.dot(a.astype(dtype), w["w2"][i, cols, :])
+
+    return x + lax.fori_loop(0, hidden // chunk, mlp_chunk, jnp.zeros_like(x)) + w["b2"][i, :][None, :]
 
   x = lax.fori_loop(0, depth, layer, x_ref[...].astype(jnp.float32))
   out_ref[...] = _layer_norm(x, w["lnf_s"][...], w["lnf_b"][...]).astype(out_ref.dtype)
+
+
+def tuning() -> dict:
+  """Triton's launch settings and the MLP chunk (EJAX_PALLAS_WARPS / _STAGES / _MLP_CHUNK override them, for
+  benchmarks/latency.py to sweep; read when a graph is traced)."""
+  env = os.environ.get
+  return {"num_warps": int(env("EJAX_PALLAS_WARPS", 8)), "num_stages": int(env("EJAX_PALLAS_STAGES", 3)),
+          "mlp_chunk": int(env("EJAX_PALLAS_MLP_CHUNK", MLP_CHUNK))}
 
 
 def check_shapes(width: int, num_heads: int, hidden: int) -> None:
@@ -166,10 +178,13 @@ def _fused(packed, x_BxLxD, mask_LxL, num_heads, dtype, interpret):
   weights = [packed[name] for name in WEIGHTS]
   whole = lambda a: pl.BlockSpec(a.shape, lambda b, n=a.ndim: (0,) * n)  # noqa: E731
   seq = pl.BlockSpec((None, padded, width), lambda b: (b, 0, 0))
-  kernel = functools.partial(_kernel, depth=depth, num_heads=num_heads, dtype=dtype)
+  knobs = tuning()
+  chunk = min(knobs["mlp_chunk"], packed["w1"].shape[-1])
+  kernel = functools.partial(_kernel, depth=depth, num_heads=num_heads, dtype=dtype, chunk=chunk)
   extra = {}
   if not interpret:
-    extra["compiler_params"] = plgpu.CompilerParams(num_warps=8, num_stages=1)
+    extra["compiler_params"] = plgpu.CompilerParams(num_warps=knobs["num_warps"],
+                                                    num_stages=knobs["num_stages"])
   out_BxPxD = pl.pallas_call(
       kernel, grid=(batch,), in_specs=[seq, whole(bias_PxP)] + [whole(a) for a in weights], out_specs=seq,
       out_shape=jax.ShapeDtypeStruct(x_BxPxD.shape, dtype), interpret=interpret, **extra,

@@ -87,3 +87,18 @@ def test_shapes_triton_cannot_tile_are_refused():
     fused_transformer.check_shapes(32, 4, 128)
   with pytest.raises(ValueError, match="width a power of two >= 16, got 96"):
     fused_transformer.check_shapes(96, 2, 384)
+
+
+def test_batches_above_max_batch_take_flax_path(setup, monkeypatch):
+  """Each sequence's program reads every weight, so a training batch or a vmapped evaluation runs flax's
+  stack: the kernel is not called above MAX_BATCH sequences, and is at it."""
+  _, params = setup
+  calls = []
+  real = fused_transformer.apply
+  monkeypatch.setattr(fused_transformer, "apply", lambda *a, **k: calls.append(a[1].shape) or real(*a, **k))
+  mask_LxL = transformer.attention_mask("causal", 2, 16)
+  for batch in (fused_transformer.MAX_BATCH, fused_transformer.MAX_BATCH + 1):
+    x_BxLxD = jax.random.normal(jax.random.key(batch), (batch, 18, 32))
+    got = stacks("pallas").apply({"params": params}, x_BxLxD, mask_LxL)
+    np.testing.assert_allclose(got, stacks("flax").apply({"params": params}, x_BxLxD, mask_LxL), atol=2e-5)
+  assert calls == [(fused_transformer.MAX_BATCH, 18, 32)]

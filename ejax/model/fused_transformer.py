@@ -6,6 +6,9 @@ softmax, residuals) each take a microsecond or two of launch-bound time, ~170 pe
 registers and walks the layers: LayerNorm, per-head q/k/v, masked softmax attention, the output projection,
 the MLP in column chunks, all in one launch, the weights read once from HBM (bf16: 1.5 MB per layer).
 
+Every program reads all the weights, so this is for a control loop's few sequences: ``Transformer`` takes
+this path only up to ``MAX_BATCH`` sequences and flax's above (training batches, vmapped evaluation).
+
 Same parameters as ``transformer.Transformer`` (flax's LayerNorm / MultiHeadDotProductAttention / Dense
 names): ``pack`` restacks them per layer. Inference only (no dropout). The sequence is padded to a power of
 two (Triton's tensors), padded keys masked out. Accumulation, LayerNorm statistics and the residual stream
@@ -29,6 +32,7 @@ from jax.experimental.pallas import triton as plgpu
 LN_EPS = 1e-6       # flax.linen.LayerNorm's default
 MASKED = -1e30      # a masked score: finite, so a padded row's softmax stays finite
 MLP_CHUNK = 128     # MLP hidden columns per step (the 4 x 256 hidden layer would not fit in registers)
+MAX_BATCH = 16      # each sequence's program reads every weight: past a few sequences XLA's GEMMs are faster
 
 WEIGHTS = ("ln1_s", "ln1_b", "wq", "bq", "wk", "bk", "wv", "bv", "wo", "bo", "ln2_s", "ln2_b",
            "w1", "b1", "w2", "b2", "lnf_s", "lnf_b")

@@ -18,8 +18,8 @@ How the attention is computed at inference is another choice (``attention_impl``
 ``flax`` (flax's own einsums and softmax), ``xla`` or ``cudnn`` (``jax.nn.dot_product_attention``; ``cudnn``
 is one fused cuDNN kernel per layer on the GPU, bf16/fp16 only), or ``pallas``: not just the attention but the
 whole stack, every block and the final LayerNorm, as one Pallas kernel (``fused_transformer``; for batch-1
-latency). Training with dropout always takes flax's path: ``jax.nn.dot_product_attention`` and the fused
-stack have no dropout.
+latency; batches above its ``MAX_BATCH`` take flax's path). Training with dropout always takes flax's path:
+``jax.nn.dot_product_attention`` and the fused stack have no dropout.
 """
 
 from __future__ import annotations
@@ -117,7 +117,8 @@ class Transformer(nn.Module):
   @nn.compact
   def __call__(self, x_BxLxD, mask_LxL, deterministic: bool = True):
     mask_LxL = jnp.asarray(mask_LxL)
-    if self.attention_impl == "pallas" and deterministic and not self.is_initializing():
+    if (self.attention_impl == "pallas" and deterministic and not self.is_initializing()
+        and x_BxLxD.shape[0] <= fused_transformer.MAX_BATCH):
       packed = fused_transformer.pack(self.variables["params"], self.depth, self.dtype)
       return fused_transformer.apply(packed, x_BxLxD, mask_LxL, self.num_heads, self.dtype)
     for i in range(self.depth):

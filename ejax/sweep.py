@@ -59,6 +59,7 @@ class Trained:
   variants: list[dict]             # per model: {"seed": s, <scalar path>: value, ...}
   loss_CxK: np.ndarray             # training loss per call (mean over its fused steps) per model
   seconds: dict                    # train_s: data, compile and every step
+  commits: tuple[str, ...] = ()    # the code that trained its models (a cached chunk: the code of its call)
 
 
 def with_scalars(cfg: ml_collections.ConfigDict, values: Mapping[str, jax.Array]
@@ -127,15 +128,16 @@ def train_group(cfg: ml_collections.ConfigDict, seeds: Sequence[int] = (0, 1, 2)
   scalars = dict(scalars or {})
   variants = _variants(seeds, scalars)
   t0 = time.perf_counter()
+  commit = report.git_commit()  # the code that trains this call's chunks; the tree may move while it runs
   tr = train.make_trainer(cfg)
   size = chunk if 0 < chunk < len(variants) else len(variants)
   train_all = None
-  parts, seconds = [], {"train_s": 0.0, "cached_models": 0}
+  parts, seconds, commits = [], {"train_s": 0.0, "cached_models": 0}, []
   for start in range(0, len(variants), size):
     part = variants[start:start + size]
     path = _cache_path(cache_dir, cfg, part)
     if path is not None and path.exists():
-      params_k, loss_kxc, part_s = _load_chunk(path)
+      params_k, loss_kxc, part_s, part_commit = _load_chunk(path)
       seconds["cached_models"] += len(part)
     else:
       t_part = time.perf_counter()
@@ -147,16 +149,18 @@ def train_group(cfg: ml_collections.ConfigDict, seeds: Sequence[int] = (0, 1, 2)
       params_k, loss_kxc = jax.block_until_ready(train_all(
           keys_k["init"], scalars_kxp, tr.train_data, keys_k["data"], keys_k["train"]))
       part_s = time.perf_counter() - t_part + (t_part - t0 if start == 0 else 0.0)  # the first: + data
+      part_commit = commit
       if path is not None:
-        _save_chunk(path, params_k, loss_kxc, part_s)
+        _save_chunk(path, params_k, loss_kxc, part_s, commit)
     parts.append((params_k, loss_kxc))
+    commits += [] if part_commit in commits else [part_commit]
     seconds["train_s"] += part_s
   params_K = parts[0][0] if len(parts) == 1 else jax.tree.map(lambda *xs: jnp.concatenate(xs),
                                                                *[p for p, _ in parts])
   loss_KxC = np.concatenate([np.asarray(loss) for _, loss in parts])
   pol = policy.from_config(cfg, tr.stats, tr.info["action_dim"])
   seconds["wall_s"] = time.perf_counter() - t0
-  return Trained(name or cfg.run.exp, cfg, tr, pol, params_K, variants, loss_KxC.T, seconds)
+  return Trained(name or cfg.run.exp, cfg, tr, pol, params_K, variants, loss_KxC.T, seconds, tuple(commits))
 
 
 def _cache_path(cache_dir, cfg: ml_collections.ConfigDict, part: Sequence[dict]) -> pathlib.Path | None:
@@ -167,10 +171,11 @@ def _cache_path(cache_dir, cfg: ml_collections.ConfigDict, part: Sequence[dict])
   return pathlib.Path(cache_dir).expanduser() / f"group_{key}.msgpack"
 
 
-def _save_chunk(path: pathlib.Path, params_k, loss_kxc, train_s: float) -> None:
+def _save_chunk(path: pathlib.Path, params_k, loss_kxc, train_s: float, commit: str) -> None:
   path.parent.mkdir(parents=True, exist_ok=True)
   blob = flax.serialization.msgpack_serialize(
-      {"params": jax.tree.map(np.asarray, params_k), "loss": np.asarray(loss_kxc), "train_s": train_s})
+      {"params": jax.tree.map(np.asarray, params_k), "loss": np.asarray(loss_kxc), "train_s": train_s,
+       "commit": commit})
   tmp = path.with_suffix(".tmp")
   tmp.write_bytes(blob)
   tmp.replace(path)  # a call killed mid-write leaves no half file under the cache's name
@@ -178,7 +183,8 @@ def _save_chunk(path: pathlib.Path, params_k, loss_kxc, train_s: float) -> None:
 
 def _load_chunk(path: pathlib.Path):
   doc = flax.serialization.msgpack_restore(path.read_bytes())
-  return jax.tree.map(jnp.asarray, doc["params"]), np.asarray(doc["loss"]), float(doc["train_s"])
+  return (jax.tree.map(jnp.asarray, doc["params"]), np.asarray(doc["loss"]), float(doc["train_s"]),
+          str(doc.get("commit", "unknown")))  # chunks cached before the commit was kept: unknown
 
 
 def _group_act_fn(groups: Sequence[Trained], episodes: int) -> evaluate.ActFn:
@@ -356,9 +362,11 @@ def load_config(exp: str, settings: Mapping, overrides: Sequence[str] = ()) -> m
 
 
 def caption(groups: Sequence[Trained], seeds: Sequence[int], episodes: int) -> str:
-  """Where a figure's numbers come from: card, batch size, commit, seeds x episodes."""
+  """Where a figure's numbers come from: card, batch size, the commit(s) that trained the groups (from
+  cached chunks, maybe an earlier call's), seeds x episodes."""
   batches = "/".join(str(b) for b in sorted({g.cfg.train.batch_size for g in groups}))
-  return (f"{report.device_name()}, batch {batches}, commit {report.git_commit()}, "
+  trained = list(dict.fromkeys(c for g in groups for c in g.commits)) or [report.git_commit()]
+  return (f"{report.device_name()}, batch {batches}, commit {'/'.join(trained)}, "
           f"{len(seeds)} seeds x {episodes} episodes")
 
 

@@ -68,8 +68,10 @@ def test_chunked_and_cached_groups_equal_one_graph(tmp_path, monkeypatch):
   seeds, scalars = (0, 1), {"loss.alpha": (1.0, 1.7)}
   whole = sweep.train_group(cfg, seeds, scalars)
   cache = tmp_path / "cache"
+  monkeypatch.setattr(sweep.report, "git_commit", lambda: "aaaa111")
   first = sweep.train_group(cfg, seeds, scalars, chunk=2, cache_dir=cache)  # 2 + 2 models, one compile
   assert first.variants == whole.variants and first.seconds["cached_models"] == 0
+  assert first.commits == ("aaaa111",)
   chex.assert_trees_all_close(_without_key_bias(first.params_K), _without_key_bias(whole.params_K),
                               rtol=1e-5, atol=1e-6)
   np.testing.assert_allclose(first.loss_CxK, whole.loss_CxK, rtol=1e-5)
@@ -85,9 +87,12 @@ def test_chunked_and_cached_groups_equal_one_graph(tmp_path, monkeypatch):
   np.testing.assert_array_equal(again.loss_CxK, first.loss_CxK)
   monkeypatch.undo()
 
-  files[1].unlink()  # cut off after one chunk: the next call trains only the other
+  files[1].unlink()  # cut off after one chunk: the next call, at another commit, trains only the other
+  monkeypatch.setattr(sweep.report, "git_commit", lambda: "bbbb222")
   resumed = sweep.train_group(cfg, seeds, scalars, chunk=2, cache_dir=cache)
   assert resumed.seconds["cached_models"] == 2 and len(list(cache.glob("group_*.msgpack"))) == 2
+  assert resumed.commits == ("aaaa111", "bbbb222")  # the cached chunk names the code that trained it
+  assert "commit aaaa111/bbbb222, 2 seeds x 5 episodes" in sweep.caption([resumed], seeds, 5)
   chex.assert_trees_all_close(resumed.params_K, first.params_K, rtol=1e-6, atol=1e-7)
   other = sweep.train_group(cfg, seeds, {"loss.alpha": (1.0, 1.2)}, chunk=2, cache_dir=cache)
   assert other.seconds["cached_models"] == 2  # alpha 1.0's chunk is the same models; 1.2's is new

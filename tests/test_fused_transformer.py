@@ -102,3 +102,20 @@ def test_batches_above_max_batch_take_flax_path(setup, monkeypatch):
     got = stacks("pallas").apply({"params": params}, x_BxLxD, mask_LxL)
     np.testing.assert_allclose(got, stacks("flax").apply({"params": params}, x_BxLxD, mask_LxL), atol=2e-5)
   assert calls == [(fused_transformer.MAX_BATCH, 18, 32)]
+
+
+def test_kernel_lowers_to_triton_for_a_cuda_gpu():
+  """Without a GPU: the paper's stack (8 x 256, 4 heads, bf16, 18 tokens) lowers through Pallas's Triton
+  path for CUDA, one Triton call with the tuned launch settings. (Compiling it to PTX needs the GPU.)"""
+  from jax import export
+  net = transformer.Transformer(depth=8, width=256, num_heads=4, mlp_ratio=4, dtype=jnp.bfloat16)
+  x_BxLxD = jnp.zeros((1, 18, 256))
+  mask_LxL = transformer.attention_mask("causal", 2, 16)
+  packed = fused_transformer.pack(net.init(jax.random.key(0), x_BxLxD, mask_LxL)["params"], 8, jnp.bfloat16)
+  fused = jax.jit(lambda p, x: fused_transformer.apply(p, x, mask_LxL, 4, jnp.bfloat16, False))
+  exported = export.export(fused, platforms=["cuda"], disabled_checks=[
+      export.DisabledSafetyCheck.custom_call("__gpu$xla.gpu.triton")])(packed, x_BxLxD)
+  text = exported.mlir_module()
+  assert text.count("@__gpu$xla.gpu.triton(") == 1
+  assert "num_stages = 3 : i32, num_warps = 8 : i32" in text
+  assert exported.out_avals[0].shape == (1, 18, 256)

@@ -75,9 +75,9 @@ def measure(cfg, calls: int, variants=("jit",), profile_dir: pathlib.Path | None
                                             jnp.uint8))
   sampler = policy_net.sampler_name(cfg.model)
   impl = cfg.model.get("attention_impl", "flax")
-  vs_flax = {} if impl == "flax" else {"max_abs_vs_flax": vs_flax_impl(net, params, net_obs)}
+  impl_info = {} if impl == "flax" else {"max_abs_vs_flax": vs_flax_impl(net, params, net_obs)}
   if impl == "pallas":
-    vs_flax["pallas_tuning"] = fused_transformer.tuning()
+    impl_info["pallas_tuning"] = fused_transformer.tuning()
   rows = []
   for variant in variants:
     fn, args_list = _call(variant, cfg, pol, params, net_obs, env_obs, calls)
@@ -91,7 +91,7 @@ def measure(cfg, calls: int, variants=("jit",), profile_dir: pathlib.Path | None
                  "attention_impl": impl, "compute_dtype": cfg.model.compute_dtype,
                  "params": policy_net.count_params(params),
                  **_stats(times), "chunk": [cfg.data.horizon, action_dim],
-                 "executable_actions": cfg.data.n_action_steps, **vs_flax})
+                 "executable_actions": cfg.data.n_action_steps, **impl_info})
   return rows
 
 

@@ -31,10 +31,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import math
-import pathlib
-import shlex
 import sys
 import time
 from collections.abc import Callable
@@ -403,10 +400,8 @@ def main(argv=None) -> int:
       print(f"{len(runs)} variant(s) x {episodes} episodes in one graph (K = {k}, Ta = {ta}): compile "
             f"{timing['compile_s']:.1f} s, run {timing['run_s']:.2f} s")
   if args.out:
-    pathlib.Path(args.out).write_text(json.dumps(
-        {"rows": rows, "timing": timings[0], "timings": timings, "device": report.device_name(),
-         **report.commits(started), "command": "python -m ejax.evaluate " + shlex.join(argv or sys.argv[1:])},
-        indent=2))
+    report.write_benchmark(args.out, rows, "-m ejax.evaluate", sys.argv[1:] if argv is None else argv,
+                           commit=started, timing=timings[0], timings=timings)
   return 0
 
 

@@ -132,7 +132,7 @@ def train_group(cfg: ml_collections.ConfigDict, seeds: Sequence[int] = (0, 1, 2)
   tr = train.make_trainer(cfg)
   size = chunk if 0 < chunk < len(variants) else len(variants)
   train_all = None
-  parts, seconds, commits = [], {"train_s": 0.0, "cached_models": 0}, []
+  parts, seconds, commits = [], {"train_s": 0.0, "cached_models": 0}, []  # commits: one per chunk
   for start in range(0, len(variants), size):
     part = variants[start:start + size]
     path = _cache_path(cache_dir, cfg, part)
@@ -153,14 +153,15 @@ def train_group(cfg: ml_collections.ConfigDict, seeds: Sequence[int] = (0, 1, 2)
       if path is not None:
         _save_chunk(path, params_k, loss_kxc, part_s, commit)
     parts.append((params_k, loss_kxc))
-    commits += [] if part_commit in commits else [part_commit]
+    commits.append(part_commit)
     seconds["train_s"] += part_s
   params_K = parts[0][0] if len(parts) == 1 else jax.tree.map(lambda *xs: jnp.concatenate(xs),
                                                                *[p for p, _ in parts])
   loss_KxC = np.concatenate([np.asarray(loss) for _, loss in parts])
   pol = policy.from_config(cfg, tr.stats, tr.info["action_dim"])
   seconds["wall_s"] = time.perf_counter() - t0
-  return Trained(name or cfg.run.exp, cfg, tr, pol, params_K, variants, loss_KxC.T, seconds, tuple(commits))
+  return Trained(name or cfg.run.exp, cfg, tr, pol, params_K, variants, loss_KxC.T, seconds,
+                 tuple(dict.fromkeys(commits)))
 
 
 def _cache_path(cache_dir, cfg: ml_collections.ConfigDict, part: Sequence[dict]) -> pathlib.Path | None:

@@ -117,5 +117,5 @@ def test_kernel_lowers_to_triton_for_a_cuda_gpu():
       export.DisabledSafetyCheck.custom_call("__gpu$xla.gpu.triton")])(packed, x_BxLxD)
   text = exported.mlir_module()
   assert text.count("@__gpu$xla.gpu.triton(") == 1
-  assert "num_stages = 3 : i32, num_warps = 8 : i32" in text
+  assert "num_stages = 2 : i32, num_warps = 8 : i32" in text
   assert exported.out_avals[0].shape == (1, 18, 256)

@@ -114,9 +114,11 @@ def _kernel(x_ref, bias_ref, *refs, depth: int, num_heads: int, dtype: Any, chun
 
 def tuning() -> dict:
   """Triton's launch settings and the MLP chunk (EJAX_PALLAS_WARPS / _STAGES / _MLP_CHUNK override them, for
-  benchmarks/latency.py to sweep; read when a graph is traced)."""
+  benchmarks/latency.py to sweep; read when a graph is traced). The default, 8 warps and 2 stages, was the
+  fastest of latency_actor.sh's sweep on an H200 (2026-12-23); 3 stages need 287 kB of shared memory, more
+  than the 227 kB an H100 or H200 SM has, and fail to launch."""
   env = os.environ.get
-  return {"num_warps": int(env("EJAX_PALLAS_WARPS", 8)), "num_stages": int(env("EJAX_PALLAS_STAGES", 3)),
+  return {"num_warps": int(env("EJAX_PALLAS_WARPS", 8)), "num_stages": int(env("EJAX_PALLAS_STAGES", 2)),
           "mlp_chunk": int(env("EJAX_PALLAS_MLP_CHUNK", MLP_CHUNK))}
 
 

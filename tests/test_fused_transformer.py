@@ -1,5 +1,5 @@
 """The fused Pallas transformer (Pallas's interpreter on the CPU): the same function as flax's stack, for
-every attention pattern, in fp32 and bf16, through PolicyNet, and its gradient."""
+every attention pattern and both kernel layouts, in fp32 and bf16, through PolicyNet, and its gradient."""
 
 import jax
 import jax.numpy as jnp
@@ -28,8 +28,13 @@ def setup():
   return x_BxLxD, params
 
 
+@pytest.mark.parametrize("layout", fused_transformer.LAYOUTS)
 @pytest.mark.parametrize("pattern", transformer.ATTENTION_PATTERNS)
-def test_fused_stack_is_flax_stack(setup, pattern):
+def test_fused_stack_is_flax_stack(setup, pattern, layout, monkeypatch):
+  monkeypatch.setenv("EJAX_PALLAS_LAYOUT", layout)
+  # width 32, hidden 128: 2 column blocks per projection, 4 MLP chunks (the layers layout's grids and loop)
+  monkeypatch.setenv("EJAX_PALLAS_COLS", "16")
+  monkeypatch.setenv("EJAX_PALLAS_MLP_CHUNK", "32")
   x_BxLxD, params = setup
   mask_LxL = transformer.attention_mask(pattern, 2, 16)
   want = stacks("flax").apply({"params": params}, x_BxLxD, mask_LxL)
@@ -104,10 +109,15 @@ def test_batches_above_max_batch_take_flax_path(setup, monkeypatch):
   assert calls == [(fused_transformer.MAX_BATCH, 18, 32)]
 
 
-def test_kernel_lowers_to_triton_for_a_cuda_gpu():
+@pytest.mark.parametrize("layout, launches, settings", [
+    ("stack", 1, "num_stages = 2 : i32, num_warps = 8 : i32"),
+    ("layers", 4 * 8, "num_stages = 2 : i32, num_warps = 4 : i32")])
+def test_kernel_lowers_to_triton_for_a_cuda_gpu(layout, launches, settings, monkeypatch):
   """Without a GPU: the paper's stack (8 x 256, 4 heads, bf16, 18 tokens) lowers through Pallas's Triton
-  path for CUDA, one Triton call with the tuned launch settings. (Compiling it to PTX needs the GPU.)"""
+  path for CUDA, one Triton call (stack) or four per block (layers) with the default launch settings.
+  (Compiling it to PTX needs the GPU.)"""
   from jax import export
+  monkeypatch.setenv("EJAX_PALLAS_LAYOUT", layout)
   net = transformer.Transformer(depth=8, width=256, num_heads=4, mlp_ratio=4, dtype=jnp.bfloat16)
   x_BxLxD = jnp.zeros((1, 18, 256))
   mask_LxL = transformer.attention_mask("causal", 2, 16)
@@ -116,6 +126,12 @@ def test_kernel_lowers_to_triton_for_a_cuda_gpu():
   exported = export.export(fused, platforms=["cuda"], disabled_checks=[
       export.DisabledSafetyCheck.custom_call("__gpu$xla.gpu.triton")])(packed, x_BxLxD)
   text = exported.mlir_module()
-  assert text.count("@__gpu$xla.gpu.triton(") == 1
-  assert "num_stages = 2 : i32, num_warps = 8 : i32" in text
+  assert text.count("@__gpu$xla.gpu.triton(") == launches
+  assert text.count(settings) == launches
   assert exported.out_avals[0].shape == (1, 18, 256)
+
+
+def test_unknown_layout_is_refused(monkeypatch):
+  monkeypatch.setenv("EJAX_PALLAS_LAYOUT", "rows")
+  with pytest.raises(ValueError, match="EJAX_PALLAS_LAYOUT='rows'; valid: \\('layers', 'stack'\\)"):
+    fused_transformer.tuning()

@@ -1,18 +1,25 @@
-"""The whole transformer stack as one Pallas kernel, for batch-1 inference on a GPU.
+"""The transformer stack as Pallas kernels, for batch-1 inference on a GPU.
 
 At batch 1 the 8 x 256 backbone is ~2 MFLOP per layer: XLA's ~20 kernels per block (LayerNorms, GEMMs,
 softmax, residuals) each take a microsecond or two of launch-bound time, ~170 per policy call
-(``benchmarks/RESULTS.md``, batch-1 latency). Here one program per sequence keeps the residual stream in
-registers and walks the layers: LayerNorm, per-head q/k/v, masked softmax attention, the output projection,
-the MLP in column chunks, all in one launch, the weights read once from HBM (bf16: 1.5 MB per layer).
+(``benchmarks/RESULTS.md``, batch-1 latency). Two layouts (``tuning()``, EJAX_PALLAS_LAYOUT):
 
-Every program reads all the weights, so this is for a control loop's few sequences: ``Transformer`` takes
-this path only up to ``MAX_BATCH`` sequences and flax's above (training batches, vmapped evaluation).
+- ``layers`` (default): four launches per block, each a grid over heads or column blocks so that many SMs
+  share the weight reads: LayerNorm + one head's q/k/v + masked softmax attention; the output projection +
+  residual; LayerNorm + the MLP's first layer + GELU; its second layer + residual. 32 launches for the 8
+  blocks, every program writing its own part of the output (the same result whatever order they run in).
+- ``stack``: one program per sequence keeps the residual stream in registers and walks every block in one
+  launch. Measured slower than XLA's kernels on an H200 (0.665 against 0.491 ms a call): one SM reads all
+  12.6 MB of bf16 weights.
+
+Every program reads its weights once per sequence, so this is for a control loop's few sequences:
+``Transformer`` takes this path only up to ``MAX_BATCH`` sequences and flax's above (training batches,
+vmapped evaluation).
 
 Same parameters as ``transformer.Transformer`` (flax's LayerNorm / MultiHeadDotProductAttention / Dense
 names): ``pack`` restacks them per layer. Inference only (no dropout). The sequence is padded to a power of
 two (Triton's tensors), padded keys masked out. Accumulation, LayerNorm statistics and the residual stream
-are float32; matmul inputs are the compute dtype. Off the GPU the kernel runs in Pallas's interpreter
+are float32; matmul inputs are the compute dtype. Off the GPU the kernels run in Pallas's interpreter
 (correct and slow: what the CPU tests check).
 """
 
@@ -32,7 +39,9 @@ from jax.experimental.pallas import triton as plgpu
 LN_EPS = 1e-6       # flax.linen.LayerNorm's default
 MASKED = -1e30      # a masked score: finite, so a padded row's softmax stays finite
 MLP_CHUNK = 128     # MLP hidden columns per step (the 4 x 256 hidden layer would not fit in registers)
-MAX_BATCH = 16      # each sequence's program reads every weight: past a few sequences XLA's GEMMs are faster
+COLS = 32           # output columns per program of the layers layout's projections (256 / 32 = 8 programs)
+MAX_BATCH = 16      # each sequence's programs read every weight: past a few sequences XLA's GEMMs are faster
+LAYOUTS = ("layers", "stack")
 
 WEIGHTS = ("ln1_s", "ln1_b", "wq", "bq", "wk", "bk", "wv", "bv", "wo", "bo", "ln2_s", "ln2_b",
            "w1", "b1", "w2", "b2", "lnf_s", "lnf_b")
@@ -113,13 +122,22 @@ def _kernel(x_ref, bias_ref, *refs, depth: int, num_heads: int, dtype: Any, chun
 
 
 def tuning() -> dict:
-  """Triton's launch settings and the MLP chunk (EJAX_PALLAS_WARPS / _STAGES / _MLP_CHUNK override them, for
-  benchmarks/latency.py to sweep; read when a graph is traced). The default, 8 warps and 2 stages, was the
-  fastest of latency_actor.sh's sweep on an H200 (2026-12-23); 3 stages need 287 kB of shared memory, more
-  than the 227 kB an H100 or H200 SM has, and fail to launch."""
+  """The kernels' layout, Triton's launch settings, the MLP chunk and the column block (EJAX_PALLAS_LAYOUT /
+  _WARPS / _STAGES / _MLP_CHUNK / _COLS override them, for benchmarks/latency.py to sweep; read when a graph
+  is traced). ``layers`` (default): four launches per block, each spread over heads or column blocks, so
+  many SMs share the weight reads; ``stack``: the whole stack as one program per sequence. ``stack``'s
+  8 warps x 2 stages were the fastest of latency_actor.sh's sweep on an H200 (2026-12-23: 0.665 ms, slower
+  than flax's 0.491, one SM reading every weight); its 3 stages need 287 kB of shared memory, more than the
+  227 kB of an H100 or H200 SM, and fail to launch. ``layers``' settings are not yet measured."""
   env = os.environ.get
-  return {"num_warps": int(env("EJAX_PALLAS_WARPS", 8)), "num_stages": int(env("EJAX_PALLAS_STAGES", 2)),
-          "mlp_chunk": int(env("EJAX_PALLAS_MLP_CHUNK", MLP_CHUNK))}
+  layout = env("EJAX_PALLAS_LAYOUT", "layers")
+  if layout not in LAYOUTS:
+    raise ValueError(f"EJAX_PALLAS_LAYOUT={layout!r}; valid: {LAYOUTS}")
+  warps, stages = (8, 2) if layout == "stack" else (4, 2)
+  return {"layout": layout, "num_warps": int(env("EJAX_PALLAS_WARPS", warps)),
+          "num_stages": int(env("EJAX_PALLAS_STAGES", stages)),
+          "mlp_chunk": int(env("EJAX_PALLAS_MLP_CHUNK", MLP_CHUNK)),
+          "cols": int(env("EJAX_PALLAS_COLS", COLS))}
 
 
 def check_shapes(width: int, num_heads: int, hidden: int) -> None:
@@ -172,7 +190,6 @@ apply.defvjp(_apply_fwd, _apply_bwd)
 
 def _fused(packed, x_BxLxD, mask_LxL, num_heads, dtype, interpret):
   batch, length, width = x_BxLxD.shape
-  depth = packed["wq"].shape[0]
   if interpret is None:
     interpret = jax.default_backend() != "gpu"
   if not interpret:
@@ -181,18 +198,113 @@ def _fused(packed, x_BxLxD, mask_LxL, num_heads, dtype, interpret):
   x_BxPxD = jnp.pad(x_BxLxD, ((0, 0), (0, padded - length), (0, 0)))
   mask_PxP = jnp.zeros((padded, padded), bool).at[:length, :length].set(jnp.asarray(mask_LxL, bool))
   bias_PxP = jnp.where(mask_PxP, 0.0, MASKED).astype(jnp.float32)
-  weights = [packed[name] for name in WEIGHTS]
-  whole = lambda a: pl.BlockSpec(a.shape, lambda b, n=a.ndim: (0,) * n)  # noqa: E731
-  seq = pl.BlockSpec((None, padded, width), lambda b: (b, 0, 0))
   knobs = tuning()
-  chunk = min(knobs["mlp_chunk"], packed["w1"].shape[-1])
-  kernel = functools.partial(_kernel, depth=depth, num_heads=num_heads, dtype=dtype, chunk=chunk)
-  extra = {}
+  extra = {"interpret": interpret}
   if not interpret:
     extra["compiler_params"] = plgpu.CompilerParams(num_warps=knobs["num_warps"],
                                                     num_stages=knobs["num_stages"])
-  out_BxPxD = pl.pallas_call(
+  run = _stack if knobs["layout"] == "stack" else _layers
+  return run(packed, x_BxPxD, bias_PxP, num_heads, dtype, knobs, extra)[:, :length]
+
+
+def _stack(packed, x_BxPxD, bias_PxP, num_heads, dtype, knobs, extra):
+  """One program per sequence walks every block."""
+  batch, padded, width = x_BxPxD.shape
+  weights = [packed[name] for name in WEIGHTS]
+  whole = lambda a: pl.BlockSpec(a.shape, lambda b, n=a.ndim: (0,) * n)  # noqa: E731
+  seq = pl.BlockSpec((None, padded, width), lambda b: (b, 0, 0))
+  chunk = min(knobs["mlp_chunk"], packed["w1"].shape[-1])
+  kernel = functools.partial(_kernel, depth=packed["wq"].shape[0], num_heads=num_heads, dtype=dtype,
+                             chunk=chunk)
+  return pl.pallas_call(
       kernel, grid=(batch,), in_specs=[seq, whole(bias_PxP)] + [whole(a) for a in weights], out_specs=seq,
-      out_shape=jax.ShapeDtypeStruct(x_BxPxD.shape, dtype), interpret=interpret, **extra,
+      out_shape=jax.ShapeDtypeStruct(x_BxPxD.shape, dtype), **extra,
   )(x_BxPxD, bias_PxP, *weights)
-  return out_BxPxD[:, :length]
+
+
+# The layers layout: per block four launches, each a grid of (sequence, part) programs that write disjoint
+# outputs (no partial sums, so the result does not depend on the order programs run in):
+#   _attention_kernel  (B, heads):     LayerNorm, this head's q / k / v, masked softmax attention -> o
+#   _out_proj_kernel   (B, D / cols):  x[:, cols] + sum over heads of o_h @ wo_h[:, cols] + bo
+#   _mlp_up_kernel     (B, M / chunk): gelu(LayerNorm(x) @ w1[:, chunk] + b1) -> a
+#   _mlp_down_kernel   (B, D / cols):  x[:, cols] + a @ w2[:, cols] + b2 (a loop over M / chunk)
+# A LayerNorm needs whole rows, so the block cannot be split into fewer launches without one program
+# reading a whole weight matrix; the final LayerNorm is XLA's.
+
+def _attention_kernel(x_ref, bias_ref, ln_s, ln_b, wq, bq, wk, bk, wv, bv, o_ref, *, dtype, scale):
+  h = _layer_norm(x_ref[...], ln_s[...], ln_b[...]).astype(dtype)
+  q = plgpu.dot(h, wq[...]) + bq[...][None, :]
+  k = plgpu.dot(h, wk[...]) + bk[...][None, :]
+  v = plgpu.dot(h, wv[...]) + bv[...][None, :]
+  s = plgpu.dot((q * scale).astype(dtype), k.astype(dtype), trans_b=True) + bias_ref[...]
+  p = jnp.exp(s - jnp.max(s, axis=-1, keepdims=True))
+  p = p / jnp.sum(p, axis=-1, keepdims=True)
+  o_ref[...] = plgpu.dot(p.astype(dtype), v.astype(dtype)).astype(o_ref.dtype)
+
+
+def _out_proj_kernel(x_ref, o_ref, wo, bo, out_ref, *, num_heads):
+  acc = x_ref[...] + bo[...][None, :]
+  for hd in range(num_heads):
+    acc += plgpu.dot(o_ref[hd], wo[hd])
+  out_ref[...] = acc
+
+
+def _mlp_up_kernel(x_ref, ln_s, ln_b, w1, b1, a_ref, *, dtype):
+  h = _layer_norm(x_ref[...], ln_s[...], ln_b[...]).astype(dtype)
+  a_ref[...] = _gelu(plgpu.dot(h, w1[...]) + b1[...][None, :]).astype(a_ref.dtype)
+
+
+def _mlp_down_kernel(x_ref, a_ref, w2, b2, out_ref, *, chunk):
+  # the hidden dimension as a loop of chunks: small tiles, and Triton pipelines the next one's load
+  def step(c, acc):
+    rows = pl.ds(c * chunk, chunk)
+    return acc + plgpu.dot(a_ref[:, rows], w2[rows, :])
+
+  acc = lax.fori_loop(0, a_ref.shape[-1] // chunk, step, x_ref[...] + b2[...][None, :])
+  out_ref[...] = acc
+
+
+def _layers(packed, x_BxPxD, bias_PxP, num_heads, dtype, knobs, extra):
+  batch, padded, width = x_BxPxD.shape
+  depth, _, _, head_dim = packed["wq"].shape
+  hidden = packed["w1"].shape[-1]
+  cols, chunk = min(knobs["cols"], width), min(knobs["mlp_chunk"], hidden)
+  f32 = jnp.float32
+  row = lambda i, n: pl.BlockSpec((None, n), lambda b, j, i=i: (i, j))  # noqa: E731  (depth, N) vector part
+  vec = lambda i, n: pl.BlockSpec((None, n), lambda b, j, i=i: (i, 0))  # noqa: E731  the whole vector
+  seq = pl.BlockSpec((None, padded, width), lambda b, j: (b, 0, 0))
+  seq_cols = pl.BlockSpec((None, padded, cols), lambda b, j: (b, 0, j))
+  x = x_BxPxD.astype(f32)
+  for i in range(depth):
+    head_w = pl.BlockSpec((None, None, width, head_dim), lambda b, hd, i=i: (i, hd, 0, 0))
+    head_b = pl.BlockSpec((None, None, head_dim), lambda b, hd, i=i: (i, hd, 0))
+    o_BxHxPxd = pl.pallas_call(
+        functools.partial(_attention_kernel, dtype=dtype, scale=1.0 / np.sqrt(head_dim)),
+        grid=(batch, num_heads),
+        in_specs=[seq, pl.BlockSpec((padded, padded), lambda b, hd: (0, 0)), vec(i, width), vec(i, width),
+                  head_w, head_b, head_w, head_b, head_w, head_b],
+        out_specs=pl.BlockSpec((None, None, padded, head_dim), lambda b, hd: (b, hd, 0, 0)),
+        out_shape=jax.ShapeDtypeStruct((batch, num_heads, padded, head_dim), dtype), **extra,
+    )(x, bias_PxP, packed["ln1_s"], packed["ln1_b"], packed["wq"], packed["bq"], packed["wk"], packed["bk"],
+      packed["wv"], packed["bv"])
+    x = pl.pallas_call(
+        functools.partial(_out_proj_kernel, num_heads=num_heads), grid=(batch, width // cols),
+        in_specs=[seq_cols, pl.BlockSpec((None, num_heads, padded, head_dim), lambda b, j: (b, 0, 0, 0)),
+                  pl.BlockSpec((None, num_heads, head_dim, cols), lambda b, j, i=i: (i, 0, 0, j)),
+                  row(i, cols)],
+        out_specs=seq_cols, out_shape=jax.ShapeDtypeStruct(x.shape, f32), **extra,
+    )(x, o_BxHxPxd, packed["wo"], packed["bo"])
+    a_BxPxM = pl.pallas_call(
+        functools.partial(_mlp_up_kernel, dtype=dtype), grid=(batch, hidden // chunk),
+        in_specs=[seq, vec(i, width), vec(i, width),
+                  pl.BlockSpec((None, width, chunk), lambda b, j, i=i: (i, 0, j)), row(i, chunk)],
+        out_specs=pl.BlockSpec((None, padded, chunk), lambda b, j: (b, 0, j)),
+        out_shape=jax.ShapeDtypeStruct((batch, padded, hidden), dtype), **extra,
+    )(x, packed["ln2_s"], packed["ln2_b"], packed["w1"], packed["b1"])
+    x = pl.pallas_call(
+        functools.partial(_mlp_down_kernel, chunk=chunk), grid=(batch, width // cols),
+        in_specs=[seq_cols, pl.BlockSpec((None, padded, hidden), lambda b, j: (b, 0, 0)),
+                  pl.BlockSpec((None, hidden, cols), lambda b, j, i=i: (i, 0, j)), row(i, cols)],
+        out_specs=seq_cols, out_shape=jax.ShapeDtypeStruct(x.shape, f32), **extra,
+    )(x, a_BxPxM, packed["w2"], packed["b2"])
+  return _layer_norm(x, packed["lnf_s"], packed["lnf_b"]).astype(dtype)

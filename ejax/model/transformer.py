@@ -17,8 +17,8 @@ How the attention is computed at inference is another choice (``attention_impl``
 (flax's ``MultiHeadDotProductAttention``: query/key/value/out), so any checkpoint runs under any of them:
 ``flax`` (flax's own einsums and softmax), ``xla`` or ``cudnn`` (``jax.nn.dot_product_attention``; ``cudnn``
 is one fused cuDNN kernel per layer on the GPU, bf16/fp16 only), or ``pallas``: not just the attention but the
-whole stack, every block and the final LayerNorm, as one Pallas kernel (``fused_transformer``; for batch-1
-latency; batches above its ``MAX_BATCH`` take flax's path). Training with dropout always takes flax's path:
+whole stack as Pallas kernels, four launches per block (``fused_transformer``; for batch-1 latency; batches
+above its ``MAX_BATCH`` take flax's path). Training with dropout always takes flax's path:
 ``jax.nn.dot_product_attention`` and the fused stack have no dropout.
 """
 

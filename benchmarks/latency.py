@@ -75,7 +75,8 @@ def measure(cfg, calls: int, variants=("jit",), profile_dir: pathlib.Path | None
                                             jnp.uint8))
   sampler = policy_net.sampler_name(cfg.model)
   impl = cfg.model.get("attention_impl", "flax")
-  impl_info = {} if impl == "flax" else {"max_abs_vs_flax": vs_flax_impl(net, params, net_obs)}
+  impl_info = {} if impl == "flax" else {"max_abs_vs_flax": vs_flax_impl(net, params, net_obs),
+                                         "chunk_max_abs_vs_flax": chunk_vs_flax_impl(net, params, net_obs)}
   if impl == "pallas":
     impl_info["pallas_tuning"] = fused_transformer.tuning()
   rows = []
@@ -103,6 +104,21 @@ def vs_flax_impl(net, params, net_obs) -> float:
     fn = jax.jit(lambda p, o: n.apply({"params": p}, o, method=policy_net.PolicyNet.encode))
     return fn(params, net_obs)
   return float(jnp.abs(encode(net).astype(jnp.float32) - encode(net.clone(attention_impl="flax"))).max())
+
+
+def chunk_vs_flax_impl(net, params, net_obs) -> float:
+  """Largest |difference| between sampled chunks (normalised units, same key) under ``net``'s
+  attention_impl and under flax's, on weights nudged off their initialisation (adaLN-Zero's modulations
+  start at zero, so at init a fused head's blocks would not show in the chunk)."""
+  leaves, tree = jax.tree.flatten(params)
+  keys = jax.random.split(jax.random.key(5), len(leaves))
+  nudged = jax.tree.unflatten(tree, [x + 0.02 * jax.random.normal(k, x.shape, x.dtype)
+                                     for x, k in zip(leaves, keys)])
+
+  def chunk(n):
+    return jax.jit(lambda p, o: policy_net.sample(n, p, o, jax.random.key(6), 1, "uniform_half"))(nudged,
+                                                                                                   net_obs)
+  return float(jnp.abs(chunk(net) - chunk(net.clone(attention_impl="flax"))).max())
 
 
 def _call_once(fn, args):

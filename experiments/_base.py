@@ -34,6 +34,7 @@ def base_config() -> ml_collections.ConfigDict:
   cfg.model.dropout = 0.01
   cfg.model.attention = "causal"      # full | causal | prefix | dpt (ejax/model/transformer.py)
   cfg.model.attention_impl = "flax"   # flax | xla | cudnn | pallas: how it is computed (same parameters)
+  #   (pallas: the stack and the energy head as Pallas kernels, for batch-1 latency)
   cfg.model.encoder_hidden = ()
   cfg.model.head = "energy"           # energy | mse | diffusion
   cfg.model.head_depth = 3

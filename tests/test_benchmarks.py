@@ -49,6 +49,18 @@ def test_latency_attention_impl_is_recorded(tmp_path):
   assert [r["attention_impl"] for r in record(out)["rows"][1:]] == ["xla", "xla"]
 
 
+def test_latency_pallas_rows_carry_their_settings_and_distance_from_flax(tmp_path):
+  out = tmp_path / "latency.json"
+  assert script("latency").main(["--exp", "pusht:smoke", "--heads", "energy", "--dtypes", "float32",
+                                 "--set", "model.attention_impl=pallas", "--variants", "actor_const",
+                                 "--calls", "3", "--out", str(out)]) == 0
+  (row,) = record(out)["rows"][1:]
+  assert row["attention_impl"] == "pallas" and row["pallas_tuning"]["layout"] == "layers"
+  assert row["pallas_tuning"]["head"] is True
+  # the same function as flax's stack and head (fp32; the chunk on weights nudged off their init)
+  assert 0 <= row["max_abs_vs_flax"] < 1e-4 and 0 <= row["chunk_max_abs_vs_flax"] < 1e-4
+
+
 def test_train_throughput(tmp_path, pusht_zarr):
   out = tmp_path / "train.json"
   assert script("train_throughput").main(["--exp", "pusht:smoke", "--set", f"data.path={pusht_zarr}",

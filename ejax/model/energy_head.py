@@ -17,6 +17,8 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
+from ejax.model import fused_head, fused_transformer
+
 NOISE_DISTS = ("uniform_half", "uniform_one", "normal")
 CONDITIONINGS = ("adaln", "concat")
 
@@ -71,9 +73,13 @@ class EnergyHead(nn.Module):
   width: int = 512
   conditioning: str = "adaln"
   dtype: Any = jnp.float32
+  impl: str = "flax"  # "pallas": fused_head's kernels for a few rows (batch-1 inference), same parameters
 
   @nn.compact
   def __call__(self, z, noise):
+    if (self.impl == "pallas" and self.conditioning == "adaln" and not self.is_initializing()
+        and fused_head.rows(z, noise) <= fused_head.MAX_ROWS and fused_transformer.tuning()["head"]):
+      return fused_head.apply(self.variables["params"], z, noise, self.clone(parent=None, impl="flax"))
     if self.conditioning == "adaln":
       cond = nn.Dense(self.width, dtype=self.dtype, name="noise_embed")(noise)
       x = nn.Dense(self.width, dtype=self.dtype, name="input")(z)

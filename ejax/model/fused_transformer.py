@@ -122,13 +122,15 @@ def _kernel(x_ref, bias_ref, *refs, depth: int, num_heads: int, dtype: Any, chun
 
 
 def tuning() -> dict:
-  """The kernels' layout, Triton's launch settings, the MLP chunk and the column block (EJAX_PALLAS_LAYOUT /
-  _WARPS / _STAGES / _MLP_CHUNK / _COLS override them, for benchmarks/latency.py to sweep; read when a graph
-  is traced). ``layers`` (default): four launches per block, each spread over heads or column blocks, so
-  many SMs share the weight reads; ``stack``: the whole stack as one program per sequence. ``stack``'s
-  8 warps x 2 stages were the fastest of latency_actor.sh's sweep on an H200 (2026-12-23: 0.665 ms, slower
-  than flax's 0.491, one SM reading every weight); its 3 stages need 287 kB of shared memory, more than the
-  227 kB of an H100 or H200 SM, and fail to launch. ``layers``' settings are not yet measured."""
+  """The kernels' layout, Triton's launch settings, the MLP chunk, the column block and whether the energy
+  head runs as ``fused_head``'s kernels too (EJAX_PALLAS_LAYOUT / _WARPS / _STAGES / _MLP_CHUNK / _COLS /
+  _HEAD=0|1 override them, for benchmarks/latency.py to sweep; read when a graph is traced; the head takes
+  the warps, stages and column block). ``layers`` (default): four launches per block, each spread over
+  heads or column blocks, so many SMs share the weight reads; ``stack``: the whole stack as one program per
+  sequence. ``stack``'s 8 warps x 2 stages were the fastest of latency_actor.sh's sweep on an H200
+  (2026-12-23: 0.665 ms, slower than flax's 0.491, one SM reading every weight); its 3 stages need 287 kB of
+  shared memory, more than the 227 kB of an H100 or H200 SM, and fail to launch. ``layers``' settings are
+  not yet measured."""
   env = os.environ.get
   layout = env("EJAX_PALLAS_LAYOUT", "layers")
   if layout not in LAYOUTS:
@@ -137,7 +139,7 @@ def tuning() -> dict:
   return {"layout": layout, "num_warps": int(env("EJAX_PALLAS_WARPS", warps)),
           "num_stages": int(env("EJAX_PALLAS_STAGES", stages)),
           "mlp_chunk": int(env("EJAX_PALLAS_MLP_CHUNK", MLP_CHUNK)),
-          "cols": int(env("EJAX_PALLAS_COLS", COLS))}
+          "cols": int(env("EJAX_PALLAS_COLS", COLS)), "head": env("EJAX_PALLAS_HEAD", "1") != "0"}
 
 
 def check_shapes(width: int, num_heads: int, hidden: int) -> None:

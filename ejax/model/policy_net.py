@@ -40,7 +40,8 @@ class PolicyNet(nn.Module):
   mlp_ratio: int = 4
   dropout: float = 0.0
   attention: str = "full"
-  attention_impl: str = "flax"  # how attention is computed (transformer.ATTENTION_IMPLS); same parameters
+  attention_impl: str = "flax"  # how attention is computed (transformer.ATTENTION_IMPLS; "pallas" fuses
+  #                               the energy head too); same parameters
   encoder_hidden: tuple[int, ...] = ()
   head: str = "energy"
   head_depth: int = 3
@@ -74,8 +75,9 @@ class PolicyNet(nn.Module):
     self.backbone = transformer.Transformer(self.depth, self.width, self.num_heads, self.mlp_ratio,
                                             self.dropout, self.dtype, self.attention_impl, self.attention)
     if self.head == "energy":
-      self.action_head = energy_head.EnergyHead(self.action_dim, self.head_depth, self.head_width,
-                                                self.conditioning, self.dtype)
+      self.action_head = energy_head.EnergyHead(
+          self.action_dim, self.head_depth, self.head_width, self.conditioning, self.dtype,
+          impl="pallas" if self.attention_impl == "pallas" else "flax")
     elif self.head == "diffusion":
       self.action_head = diffusion_head.DiffusionHead(self.action_dim, self.head_depth, self.head_width,
                                                       self.dtype)

@@ -18,7 +18,8 @@ How the attention is computed at inference is another choice (``attention_impl``
 ``flax`` (flax's own einsums and softmax), ``xla`` or ``cudnn`` (``jax.nn.dot_product_attention``; ``cudnn``
 is one fused cuDNN kernel per layer on the GPU, bf16/fp16 only), or ``pallas``: not just the attention but the
 whole stack as Pallas kernels, four launches per block (``fused_transformer``; for batch-1 latency; batches
-above its ``MAX_BATCH`` take flax's path). Training with dropout always takes flax's path:
+above its ``MAX_BATCH`` take flax's path; ``PolicyNet`` runs its energy head as ``fused_head``'s kernels
+too). Training with dropout always takes flax's path:
 ``jax.nn.dot_product_attention`` and the fused stack have no dropout.
 """
 

@@ -30,7 +30,8 @@ def setup():
 
 @pytest.fixture(autouse=True)
 def four_column_blocks(monkeypatch):
-  monkeypatch.setenv("EJAX_PALLAS_COLS", "16")  # width 64: every Dense a grid of 4 programs
+  monkeypatch.setenv("EJAX_PALLAS_COLS", "16")  # width 64: every Dense a grid of 4 programs,
+  monkeypatch.setenv("EJAX_PALLAS_MLP_CHUNK", "32")  # and the modulated products loops of 2 slices
 
 
 @pytest.mark.parametrize("per_step", [True, False])
@@ -107,6 +108,7 @@ def test_fused_head_lowers_to_triton_for_a_cuda_gpu(monkeypatch):
   Triton path for CUDA as 2 x 3 + 3 = 9 Triton calls."""
   from jax import export
   monkeypatch.delenv("EJAX_PALLAS_COLS")
+  monkeypatch.delenv("EJAX_PALLAS_MLP_CHUNK")
   paper = energy_head.EnergyHead(action_dim=2, depth=3, width=512, dtype=jnp.bfloat16)
   z, noise = jnp.zeros((1, 1, 16, 256)), jnp.zeros((1, 1, 16, 64))
   params = paper.init(jax.random.key(0), z, noise)["params"]

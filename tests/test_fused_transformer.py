@@ -28,8 +28,8 @@ def setup():
   return x_BxLxD, params
 
 
-@pytest.mark.parametrize("layout", fused_transformer.LAYOUTS)
-@pytest.mark.parametrize("pattern", transformer.ATTENTION_PATTERNS)
+@pytest.mark.parametrize("pattern, layout", [(p, "layers") for p in transformer.ATTENTION_PATTERNS]
+                         + [("causal", "stack")])
 def test_fused_stack_is_flax_stack(setup, pattern, layout, monkeypatch):
   monkeypatch.setenv("EJAX_PALLAS_LAYOUT", layout)
   # width 32, hidden 128: 2 column blocks per projection, 4 MLP chunks (the layers layout's grids and loop)

@@ -6,8 +6,8 @@ LayerNorm, modulation and residual as its own small kernel. Here (width W, depth
 - ``_embed_kernel``: the input projection of z and the noise embedding's SiLU, both W wide;
 - ``_modulation_kernel``: every block's (shift, scale, gate) and the final (shift, scale) in one matmul,
   since they all depend on the noise alone (3 K W + 2 W columns);
-- per block, ``_fc1_kernel`` (LayerNorm, modulate, first Dense, SiLU) and ``_fc2_kernel`` (second Dense,
-  gate, residual);
+- per block, ``_fc1_kernel`` (LayerNorm, modulate, first Dense, SiLU; the product a loop over column
+  slices of the MLP chunk's width) and ``_fc2_kernel`` (second Dense, gate, residual);
 - ``_out_kernel``: final LayerNorm, modulate, the output Dense (float32, as flax's head).
 
 2 K + 3 launches (9 for the paper's 3 x 512 head), each but the last a grid over column blocks
@@ -67,12 +67,6 @@ def pack(params: dict, depth: int, dtype: Any) -> dict:
   }
 
 
-def _norm(x):
-  """LayerNorm without scale or bias (the head's)."""
-  xc = x - jnp.mean(x, axis=-1, keepdims=True)
-  return xc * lax.rsqrt(jnp.mean(xc * xc, axis=-1, keepdims=True) + LN_EPS)
-
-
 def _silu(x):
   return x / (1.0 + jnp.exp(-x))
 
@@ -87,25 +81,42 @@ def _modulation_kernel(cond_ref, mod_w, mod_b, out_ref):
   out_ref[...] = plgpu.dot(cond_ref[...], mod_w[...]) + mod_b[...][None, :]
 
 
-def _fc1_kernel(x_ref, shift_ref, scale_ref, w, b, h_ref, *, dtype):
-  h = (_norm(x_ref[...]) * (1.0 + scale_ref[...]) + shift_ref[...]).astype(dtype)
-  h_ref[...] = _silu(plgpu.dot(h, w[...]) + b[...][None, :]).astype(h_ref.dtype)
+def _modulated_dot(x_ref, shift_ref, scale_ref, w, dtype, chunk):
+  """modulate(LayerNorm(x), shift, scale) @ w, the LayerNorm's statistics from whole rows, then the
+  product as a loop over ``chunk``-column slices of x / shift / scale (and rows of w): small tiles instead
+  of three whole (rows, W) float32 arrays in registers, and Triton pipelines the next slice's load."""
+  x = x_ref[...]
+  mean = jnp.mean(x, axis=-1, keepdims=True)
+  xc = x - mean
+  rstd = lax.rsqrt(jnp.mean(xc * xc, axis=-1, keepdims=True) + LN_EPS)
+
+  def step(c, acc):
+    cols = pl.ds(c * chunk, chunk)
+    h = (x_ref[:, cols] - mean) * rstd * (1.0 + scale_ref[:, cols]) + shift_ref[:, cols]
+    return acc + plgpu.dot(h.astype(dtype), w[cols, :])
+
+  acc = jnp.zeros((x.shape[0], w.shape[1]), jnp.float32)
+  return lax.fori_loop(0, x.shape[1] // chunk, step, acc)
+
+
+def _fc1_kernel(x_ref, shift_ref, scale_ref, w, b, h_ref, *, dtype, chunk):
+  h = _modulated_dot(x_ref, shift_ref, scale_ref, w, dtype, chunk)
+  h_ref[...] = _silu(h + b[...][None, :]).astype(h_ref.dtype)
 
 
 def _fc2_kernel(x_ref, h_ref, gate_ref, w, b, out_ref):
   out_ref[...] = x_ref[...] + gate_ref[...] * (plgpu.dot(h_ref[...], w[...]) + b[...][None, :])
 
 
-def _out_kernel(x_ref, shift_ref, scale_ref, w, b, out_ref):
-  h = _norm(x_ref[...]) * (1.0 + scale_ref[...]) + shift_ref[...]
-  out_ref[...] = plgpu.dot(h, w[...]) + b[...][None, :]
+def _out_kernel(x_ref, shift_ref, scale_ref, w, b, out_ref, *, chunk):
+  out_ref[...] = _modulated_dot(x_ref, shift_ref, scale_ref, w, jnp.float32, chunk) + b[...][None, :]
 
 
 def _fused(packed, z_RxD, noise_RxN, dtype, interpret):
   rows = z_RxD.shape[0]
   depth, width = packed["fc1_w"].shape[:2]
   knobs = fused_transformer.tuning()
-  cols = min(knobs["cols"], width)
+  cols, chunk = min(knobs["cols"], width), min(knobs["mlp_chunk"], width)
   padded = _pow2(rows)
   pad_rows = lambda a: jnp.pad(a, ((0, padded - rows), (0, 0)))  # noqa: E731
   z = pad_rows(z_RxD).astype(dtype)
@@ -144,7 +155,7 @@ def _fused(packed, z_RxD, noise_RxN, dtype, interpret):
     blk_w = pl.BlockSpec((None, width, cols), lambda j, k=k: (k, 0, j))
     blk_b = pl.BlockSpec((None, cols), lambda j, k=k: (k, j))
     h = pl.pallas_call(
-        functools.partial(_fc1_kernel, dtype=dtype), grid=grid,
+        functools.partial(_fc1_kernel, dtype=dtype, chunk=chunk), grid=grid,
         in_specs=[whole(x), part(3 * k), part(3 * k + 1), blk_w, blk_b], out_specs=col,
         out_shape=jax.ShapeDtypeStruct((padded, width), dtype), **extra,
     )(x, mods, mods, packed["fc1_w"], packed["fc1_b"])
@@ -155,7 +166,7 @@ def _fused(packed, z_RxD, noise_RxN, dtype, interpret):
         out_shape=jax.ShapeDtypeStruct((padded, width), f32), **extra,
     )(x, h, mods, packed["fc2_w"], packed["fc2_b"])
   out = pl.pallas_call(
-      _out_kernel, grid=(1,),
+      functools.partial(_out_kernel, chunk=chunk), grid=(1,),
       in_specs=[whole(x), part(3 * depth), part(3 * depth + 1), whole(packed["out_w"]),
                 whole(packed["out_b"])],
       out_specs=pl.BlockSpec((padded, OUT_COLS), lambda j: (0, 0)),

@@ -7,6 +7,9 @@ optimiser then learns how much noise each block lets in (DiT's adaLN-Zero).
 
 ``conditioning="concat"`` is the paper's ablation: the noise is concatenated to z at the input and
 the blocks are plain residual MLPs.
+
+``impl="pallas"`` computes the adaLN head with ``fused_head``'s kernels where it has a few rows (batch-1
+inference), flax's layers otherwise; same parameters, same function.
 """
 
 from __future__ import annotations

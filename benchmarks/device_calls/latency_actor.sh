@@ -56,6 +56,8 @@ python benchmarks/latency.py --exp pusht_image --heads energy --dtypes bfloat16 
   --calls 300 --out $R/latency_image_actor.json
 python benchmarks/latency.py --exp pusht_image --heads energy --dtypes bfloat16 --variants actor_const \
   --set model.attention_impl=cudnn --calls 300 --profile $R/prof_image --out $R/latency_image_cudnn.json
+python benchmarks/latency.py --exp pusht_image --heads energy --dtypes bfloat16 --variants actor_const \
+  --set model.attention_impl=pallas --calls 300 --out $R/latency_image_pallas.json  # fused stack and head
 fi
 if want train; then
 DATA=$PUSHT_LOWDIM_ANY

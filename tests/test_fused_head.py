@@ -117,3 +117,23 @@ def test_fused_head_lowers_to_triton_for_a_cuda_gpu(monkeypatch):
       export.DisabledSafetyCheck.custom_call("__gpu$xla.gpu.triton")])(params, z, noise)
   assert exported.mlir_module().count("@__gpu$xla.gpu.triton(") == 9
   assert exported.out_avals[0].shape == (1, 1, 16, 2)
+
+
+def test_paper_policy_under_pallas_lowers_to_41_triton_launches(monkeypatch):
+  """`--exp pusht` with model.attention_impl=pallas, traced as on a GPU: the batch-1 sampler is the 8 blocks'
+  32 launches and the head's 9 (so PolicyNet wires both fused paths at the paper's sizes)."""
+  from jax import export
+
+  from ejax import config
+  cfg = config.load("pusht")
+  cfg.model.attention_impl, cfg.model.compute_dtype = "pallas", "bfloat16"
+  net = policy_net.build(cfg.model, 2, cfg.data.obs_horizon, cfg.data.horizon)
+  params = jax.eval_shape(lambda: policy_net.init_params(net, jax.random.key(0), 20))
+  monkeypatch.delenv("EJAX_PALLAS_COLS")
+  monkeypatch.delenv("EJAX_PALLAS_MLP_CHUNK")
+  monkeypatch.setattr(jax, "default_backend", lambda: "gpu")  # the kernels' Triton path, not the interpreter
+  sample = jax.jit(lambda p, o: policy_net.sample(net, p, o, jax.random.key(1), 1, "uniform_half"))
+  exported = export.export(sample, platforms=["cuda"], disabled_checks=[
+      export.DisabledSafetyCheck.custom_call("__gpu$xla.gpu.triton")])(params, jnp.zeros((1, 2, 20)))
+  assert exported.mlir_module().count("@__gpu$xla.gpu.triton(") == 41
+  assert exported.out_avals[0].shape == (1, 1, 16, 2)

@@ -86,7 +86,7 @@ def measure(cfg, calls: int, variants=("jit",), profile_dir: pathlib.Path | None
     prof = None
     if profile_dir is not None:
       name = f"{cfg.model.head}-{sampler}-{cfg.model.compute_dtype}-{variant}-{impl}"
-      prof = profiling.profile(functools.partial(_call_once, fn, args_list[0]), 20, profile_dir / name)
+      prof = profiling.profile(functools.partial(_call_once, fn, args_list[0]), 20, profile_dir / name, k=60)
       print(profiling.format_top(prof), flush=True)
     rows.append({"profile": prof, "head": cfg.model.head, "sampler": sampler, "variant": variant,
                  "attention_impl": impl, "compute_dtype": cfg.model.compute_dtype,

@@ -54,7 +54,8 @@ def measure(cfg, calls: int, profile_dir: pathlib.Path | None = None) -> dict:
     def one_call():
       nonlocal state
       state, _ = jax.block_until_ready(run(state, tr.train_data, k["data"], k["train"]))
-    prof = profiling.profile(one_call, 3, profile_dir / cfg.model.compute_dtype)
+    # the 60 costliest kernels (not 15): the step is ~1,400 kernels and the trace itself stays on the device
+    prof = profiling.profile(one_call, 3, profile_dir / cfg.model.compute_dtype, k=60)
     print(profiling.format_top(prof), flush=True)
   return {"profile": prof, "compute_dtype": cfg.model.compute_dtype, "batch_size": cfg.train.batch_size,
           "steps_per_call": cfg.train.steps_per_call, "steps_per_s": steps / seconds,

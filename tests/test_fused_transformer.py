@@ -121,10 +121,10 @@ def test_kernel_lowers_to_triton_for_a_cuda_gpu(layout, launches, settings, monk
   net = transformer.Transformer(depth=8, width=256, num_heads=4, mlp_ratio=4, dtype=jnp.bfloat16)
   x_BxLxD = jnp.zeros((1, 18, 256))
   mask_LxL = transformer.attention_mask("causal", 2, 16)
-  packed = fused_transformer.pack(net.init(jax.random.key(0), x_BxLxD, mask_LxL)["params"], 8, jnp.bfloat16)
+  params = jax.tree.map(lambda a: a.astype(jnp.bfloat16), net.init(jax.random.key(0), x_BxLxD, mask_LxL))
   fused = jax.jit(lambda p, x: fused_transformer.apply(p, x, mask_LxL, 4, jnp.bfloat16, False))
   exported = export.export(fused, platforms=["cuda"], disabled_checks=[
-      export.DisabledSafetyCheck.custom_call("__gpu$xla.gpu.triton")])(packed, x_BxLxD)
+      export.DisabledSafetyCheck.custom_call("__gpu$xla.gpu.triton")])(params["params"], x_BxLxD)
   text = exported.mlir_module()
   assert text.count("@__gpu$xla.gpu.triton(") == launches
   assert text.count(settings) == launches

@@ -17,10 +17,12 @@ Every program reads its weights once per sequence, so this is for a control loop
 vmapped evaluation).
 
 Same parameters as ``transformer.Transformer`` (flax's LayerNorm / MultiHeadDotProductAttention / Dense
-names): ``pack`` restacks them per layer. Inference only (no dropout). The sequence is padded to a power of
-two (Triton's tensors), padded keys masked out. Accumulation, LayerNorm statistics and the residual stream
-are float32; matmul inputs are the compute dtype. Off the GPU the kernels run in Pallas's interpreter
-(correct and slow: what the CPU tests check).
+names), which ``apply`` takes as they are: the layers layout hands flax's arrays to its kernels (cast on
+load, so weights passed as call arguments cost no copies); ``pack`` restacks them per layer for the stack
+layout and for ``reference``, the backward pass. Inference only (no dropout). The sequence is padded to a
+power of two (Triton's tensors), padded keys masked out. Accumulation, LayerNorm statistics and the
+residual stream are float32; matmul inputs are the compute dtype. Off the GPU the kernels run in Pallas's
+interpreter (correct and slow: what the CPU tests check).
 """
 
 from __future__ import annotations
@@ -170,32 +172,38 @@ def reference(packed: dict, x_BxLxD: jax.Array, mask_LxL: jax.Array, dtype: Any 
 
 
 @functools.partial(jax.custom_vjp, nondiff_argnums=(3, 4, 5))
-def apply(packed: dict, x_BxLxD: jax.Array, mask_LxL: jax.Array, num_heads: int, dtype: Any = jnp.float32,
+def apply(params: dict, x_BxLxD: jax.Array, mask_LxL: jax.Array, num_heads: int, dtype: Any = jnp.float32,
           interpret: bool | None = None) -> jax.Array:
-  """(B, L, D) tokens -> (B, L, D) after every block and the final LayerNorm, as ``Transformer``.
-  Differentiable (the backward pass is ``reference``'s), so a run may train with it where dropout is 0."""
-  return _fused(packed, x_BxLxD, mask_LxL, num_heads, dtype, interpret)
+  """``Transformer``'s ``params`` (block0..., ln_out) on (B, L, D) tokens -> (B, L, D) after every block and
+  the final LayerNorm, as ``Transformer``. Differentiable (the backward pass is ``reference``'s on
+  ``pack(params)``), so a run may train with it where dropout is 0."""
+  return _fused(params, x_BxLxD, mask_LxL, num_heads, dtype, interpret)
 
 
-def _apply_fwd(packed, x_BxLxD, mask_LxL, num_heads, dtype, interpret):
-  return _fused(packed, x_BxLxD, mask_LxL, num_heads, dtype, interpret), (packed, x_BxLxD, mask_LxL)
+def _apply_fwd(params, x_BxLxD, mask_LxL, num_heads, dtype, interpret):
+  return _fused(params, x_BxLxD, mask_LxL, num_heads, dtype, interpret), (params, x_BxLxD, mask_LxL)
 
 
 def _apply_bwd(num_heads, dtype, interpret, res, g):
-  packed, x_BxLxD, mask_LxL = res
-  _, vjp = jax.vjp(lambda p, x: reference(p, x, mask_LxL, dtype), packed, x_BxLxD)
+  params, x_BxLxD, mask_LxL = res
+  depth = _depth(params)
+  _, vjp = jax.vjp(lambda p, x: reference(pack(p, depth, dtype), x, mask_LxL, dtype), params, x_BxLxD)
   return (*vjp(g), None)
 
 
 apply.defvjp(_apply_fwd, _apply_bwd)
 
 
-def _fused(packed, x_BxLxD, mask_LxL, num_heads, dtype, interpret):
+def _depth(params: dict) -> int:
+  return sum(1 for name in params if name.startswith("block"))
+
+
+def _fused(params, x_BxLxD, mask_LxL, num_heads, dtype, interpret):
   batch, length, width = x_BxLxD.shape
   if interpret is None:
     interpret = jax.default_backend() != "gpu"
   if not interpret:
-    check_shapes(width, num_heads, packed["w1"].shape[-1])
+    check_shapes(width, num_heads, params["block0"]["fc1"]["kernel"].shape[-1])
   padded = max(16, int(pl.next_power_of_2(length)))
   x_BxPxD = jnp.pad(x_BxLxD, ((0, 0), (0, padded - length), (0, 0)))
   mask_PxP = jnp.zeros((padded, padded), bool).at[:length, :length].set(jnp.asarray(mask_LxL, bool))
@@ -205,8 +213,11 @@ def _fused(packed, x_BxLxD, mask_LxL, num_heads, dtype, interpret):
   if not interpret:
     extra["compiler_params"] = plgpu.CompilerParams(num_warps=knobs["num_warps"],
                                                     num_stages=knobs["num_stages"])
-  run = _stack if knobs["layout"] == "stack" else _layers
-  return run(packed, x_BxPxD, bias_PxP, num_heads, dtype, knobs, extra)[:, :length]
+  if knobs["layout"] == "stack":
+    out = _stack(pack(params, _depth(params), dtype), x_BxPxD, bias_PxP, num_heads, dtype, knobs, extra)
+  else:
+    out = _layers(params, x_BxPxD, bias_PxP, num_heads, dtype, knobs, extra)
+  return out[:, :length]
 
 
 def _stack(packed, x_BxPxD, bias_PxP, num_heads, dtype, knobs, extra):
@@ -233,80 +244,87 @@ def _stack(packed, x_BxPxD, bias_PxP, num_heads, dtype, knobs, extra):
 # A LayerNorm needs whole rows, so the block cannot be split into fewer launches without one program
 # reading a whole weight matrix; the final LayerNorm is XLA's.
 
+def _f32(ref):
+  return ref[...].astype(jnp.float32)
+
+
 def _attention_kernel(x_ref, bias_ref, ln_s, ln_b, wq, bq, wk, bk, wv, bv, o_ref, *, dtype, scale):
-  h = _layer_norm(x_ref[...], ln_s[...], ln_b[...]).astype(dtype)
-  q = plgpu.dot(h, wq[...]) + bq[...][None, :]
-  k = plgpu.dot(h, wk[...]) + bk[...][None, :]
-  v = plgpu.dot(h, wv[...]) + bv[...][None, :]
+  h = _layer_norm(x_ref[...], _f32(ln_s), _f32(ln_b)).astype(dtype)
+  q = plgpu.dot(h, wq[...].astype(dtype)) + _f32(bq)[None, :]
+  k = plgpu.dot(h, wk[...].astype(dtype)) + _f32(bk)[None, :]
+  v = plgpu.dot(h, wv[...].astype(dtype)) + _f32(bv)[None, :]
   s = plgpu.dot((q * scale).astype(dtype), k.astype(dtype), trans_b=True) + bias_ref[...]
   p = jnp.exp(s - jnp.max(s, axis=-1, keepdims=True))
   p = p / jnp.sum(p, axis=-1, keepdims=True)
   o_ref[...] = plgpu.dot(p.astype(dtype), v.astype(dtype)).astype(o_ref.dtype)
 
 
-def _out_proj_kernel(x_ref, o_ref, wo, bo, out_ref, *, num_heads):
-  acc = x_ref[...] + bo[...][None, :]
+def _out_proj_kernel(x_ref, o_ref, wo, bo, out_ref, *, num_heads, dtype):
+  acc = x_ref[...] + _f32(bo)[None, :]
   for hd in range(num_heads):
-    acc += plgpu.dot(o_ref[hd], wo[hd])
+    acc += plgpu.dot(o_ref[hd], wo[hd].astype(dtype))
   out_ref[...] = acc
 
 
 def _mlp_up_kernel(x_ref, ln_s, ln_b, w1, b1, a_ref, *, dtype):
-  h = _layer_norm(x_ref[...], ln_s[...], ln_b[...]).astype(dtype)
-  a_ref[...] = _gelu(plgpu.dot(h, w1[...]) + b1[...][None, :]).astype(a_ref.dtype)
+  h = _layer_norm(x_ref[...], _f32(ln_s), _f32(ln_b)).astype(dtype)
+  a_ref[...] = _gelu(plgpu.dot(h, w1[...].astype(dtype)) + _f32(b1)[None, :]).astype(a_ref.dtype)
 
 
-def _mlp_down_kernel(x_ref, a_ref, w2, b2, out_ref, *, chunk):
+def _mlp_down_kernel(x_ref, a_ref, w2, b2, out_ref, *, chunk, dtype):
   # the hidden dimension as a loop of chunks: small tiles, and Triton pipelines the next one's load
   def step(c, acc):
     rows = pl.ds(c * chunk, chunk)
-    return acc + plgpu.dot(a_ref[:, rows], w2[rows, :])
+    return acc + plgpu.dot(a_ref[:, rows], w2[rows, :].astype(dtype))
 
-  acc = lax.fori_loop(0, a_ref.shape[-1] // chunk, step, x_ref[...] + b2[...][None, :])
+  acc = lax.fori_loop(0, a_ref.shape[-1] // chunk, step, x_ref[...] + _f32(b2)[None, :])
   out_ref[...] = acc
 
 
-def _layers(packed, x_BxPxD, bias_PxP, num_heads, dtype, knobs, extra):
+def _layers(params, x_BxPxD, bias_PxP, num_heads, dtype, knobs, extra):
+  """flax's own arrays go to the kernels as they are (no restacking or casts in the graph: the kernels
+  cast on load), so weights passed as call arguments cost no copies."""
   batch, padded, width = x_BxPxD.shape
-  depth, _, _, head_dim = packed["wq"].shape
-  hidden = packed["w1"].shape[-1]
+  hidden = params["block0"]["fc1"]["kernel"].shape[-1]
+  head_dim = width // num_heads
   cols, chunk = min(knobs["cols"], width), min(knobs["mlp_chunk"], hidden)
   f32 = jnp.float32
-  row = lambda i, n: pl.BlockSpec((None, n), lambda b, j, i=i: (i, j))  # noqa: E731  (depth, N) vector part
-  vec = lambda i, n: pl.BlockSpec((None, n), lambda b, j, i=i: (i, 0))  # noqa: E731  the whole vector
+  whole_vec = pl.BlockSpec((width,), lambda b, j: (0,))
+  part = lambda n: pl.BlockSpec((n,), lambda b, j: (j,))  # noqa: E731  a vector's j-th block of n
   seq = pl.BlockSpec((None, padded, width), lambda b, j: (b, 0, 0))
   seq_cols = pl.BlockSpec((None, padded, cols), lambda b, j: (b, 0, j))
+  head_w = pl.BlockSpec((width, None, head_dim), lambda b, hd: (0, hd, 0))  # flax's (D, H, dh) kernels
+  head_b = pl.BlockSpec((None, head_dim), lambda b, hd: (hd, 0))
   x = x_BxPxD.astype(f32)
-  for i in range(depth):
-    head_w = pl.BlockSpec((None, None, width, head_dim), lambda b, hd, i=i: (i, hd, 0, 0))
-    head_b = pl.BlockSpec((None, None, head_dim), lambda b, hd, i=i: (i, hd, 0))
+  for i in range(_depth(params)):
+    blk = params[f"block{i}"]
+    attn = blk["attn"]
     o_BxHxPxd = pl.pallas_call(
         functools.partial(_attention_kernel, dtype=dtype, scale=1.0 / np.sqrt(head_dim)),
         grid=(batch, num_heads),
-        in_specs=[seq, pl.BlockSpec((padded, padded), lambda b, hd: (0, 0)), vec(i, width), vec(i, width),
+        in_specs=[seq, pl.BlockSpec((padded, padded), lambda b, hd: (0, 0)), whole_vec, whole_vec,
                   head_w, head_b, head_w, head_b, head_w, head_b],
         out_specs=pl.BlockSpec((None, None, padded, head_dim), lambda b, hd: (b, hd, 0, 0)),
         out_shape=jax.ShapeDtypeStruct((batch, num_heads, padded, head_dim), dtype), **extra,
-    )(x, bias_PxP, packed["ln1_s"], packed["ln1_b"], packed["wq"], packed["bq"], packed["wk"], packed["bk"],
-      packed["wv"], packed["bv"])
+    )(x, bias_PxP, blk["ln_attn"]["scale"], blk["ln_attn"]["bias"],
+      *(attn[n][leaf] for n in ("query", "key", "value") for leaf in ("kernel", "bias")))
     x = pl.pallas_call(
-        functools.partial(_out_proj_kernel, num_heads=num_heads), grid=(batch, width // cols),
+        functools.partial(_out_proj_kernel, num_heads=num_heads, dtype=dtype), grid=(batch, width // cols),
         in_specs=[seq_cols, pl.BlockSpec((None, num_heads, padded, head_dim), lambda b, j: (b, 0, 0, 0)),
-                  pl.BlockSpec((None, num_heads, head_dim, cols), lambda b, j, i=i: (i, 0, 0, j)),
-                  row(i, cols)],
+                  pl.BlockSpec((num_heads, head_dim, cols), lambda b, j: (0, 0, j)), part(cols)],
         out_specs=seq_cols, out_shape=jax.ShapeDtypeStruct(x.shape, f32), **extra,
-    )(x, o_BxHxPxd, packed["wo"], packed["bo"])
+    )(x, o_BxHxPxd, attn["out"]["kernel"], attn["out"]["bias"])
     a_BxPxM = pl.pallas_call(
         functools.partial(_mlp_up_kernel, dtype=dtype), grid=(batch, hidden // chunk),
-        in_specs=[seq, vec(i, width), vec(i, width),
-                  pl.BlockSpec((None, width, chunk), lambda b, j, i=i: (i, 0, j)), row(i, chunk)],
+        in_specs=[seq, whole_vec, whole_vec, pl.BlockSpec((width, chunk), lambda b, j: (0, j)), part(chunk)],
         out_specs=pl.BlockSpec((None, padded, chunk), lambda b, j: (b, 0, j)),
         out_shape=jax.ShapeDtypeStruct((batch, padded, hidden), dtype), **extra,
-    )(x, packed["ln2_s"], packed["ln2_b"], packed["w1"], packed["b1"])
+    )(x, blk["ln_mlp"]["scale"], blk["ln_mlp"]["bias"], blk["fc1"]["kernel"], blk["fc1"]["bias"])
     x = pl.pallas_call(
-        functools.partial(_mlp_down_kernel, chunk=chunk), grid=(batch, width // cols),
+        functools.partial(_mlp_down_kernel, chunk=chunk, dtype=dtype), grid=(batch, width // cols),
         in_specs=[seq_cols, pl.BlockSpec((None, padded, hidden), lambda b, j: (b, 0, 0)),
-                  pl.BlockSpec((None, hidden, cols), lambda b, j, i=i: (i, 0, j)), row(i, cols)],
+                  pl.BlockSpec((hidden, cols), lambda b, j: (0, j)), part(cols)],
         out_specs=seq_cols, out_shape=jax.ShapeDtypeStruct(x.shape, f32), **extra,
-    )(x, a_BxPxM, packed["w2"], packed["b2"])
-  return _layer_norm(x, packed["lnf_s"], packed["lnf_b"]).astype(dtype)
+    )(x, a_BxPxM, blk["fc2"]["kernel"], blk["fc2"]["bias"])
+  lnf = params["ln_out"]
+  return _layer_norm(x, lnf["scale"].astype(f32), lnf["bias"].astype(f32)).astype(dtype)

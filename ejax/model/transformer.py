@@ -120,8 +120,7 @@ class Transformer(nn.Module):
     mask_LxL = jnp.asarray(mask_LxL)
     if (self.attention_impl == "pallas" and deterministic and not self.is_initializing()
         and x_BxLxD.shape[0] <= fused_transformer.MAX_BATCH):
-      packed = fused_transformer.pack(self.variables["params"], self.depth, self.dtype)
-      return fused_transformer.apply(packed, x_BxLxD, mask_LxL, self.num_heads, self.dtype)
+      return fused_transformer.apply(self.variables["params"], x_BxLxD, mask_LxL, self.num_heads, self.dtype)
     for i in range(self.depth):
       x_BxLxD = Block(self.width, self.num_heads, self.mlp_ratio, self.dropout, self.dtype,
                       self.attention_impl, self.pattern, name=f"block{i}")(x_BxLxD, mask_LxL, deterministic)

@@ -41,6 +41,15 @@ FAST_COMPILE = "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_
 OPTIMISED = {"xla_backend_optimization_level": 3, "xla_llvm_disable_expensive_passes": False}
 
 
+def perturbed(params, scale=0.1):
+  """Every leaf nudged off its initialisation (LayerNorms (1, 0), biases and adaLN-Zero's modulations 0), so
+  that each one's role shows in a comparison of two implementations."""
+  import jax
+  leaves, tree = jax.tree.flatten(params)
+  keys = jax.random.split(jax.random.key(7), len(leaves))
+  return jax.tree.unflatten(tree, [x + scale * jax.random.normal(k, x.shape) for x, k in zip(leaves, keys)])
+
+
 def benchmark_script(name: str):
   """benchmarks/<name>.py imported as a module (the scripts are not a package)."""
   spec = importlib.util.spec_from_file_location(f"bench_{name}", REPO / "benchmarks" / f"{name}.py")

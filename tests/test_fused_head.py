@@ -5,15 +5,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import perturbed
 
 from ejax.model import energy_head, fused_head, policy_net
-
-
-def perturbed(params, scale=0.1):
-  """adaLN-Zero's modulations start at zero: nudge every leaf so that each one's role shows."""
-  leaves, tree = jax.tree.flatten(params)
-  keys = jax.random.split(jax.random.key(7), len(leaves))
-  return jax.tree.unflatten(tree, [x + scale * jax.random.normal(k, x.shape) for x, k in zip(leaves, keys)])
 
 
 def head(impl="flax", dtype=jnp.float32, **kw):

@@ -33,13 +33,8 @@ from jax.experimental.pallas import triton as plgpu
 
 from ejax.model import fused_transformer
 
-LN_EPS = 1e-6      # flax.linen.LayerNorm's default
 MAX_ROWS = 256     # every program reads its weight columns once for all rows: past a few chunks, XLA's GEMMs
 OUT_COLS = 16      # the action Dense padded to Triton's smallest matmul width
-
-
-def _pow2(n: int) -> int:
-  return max(16, int(pl.next_power_of_2(n)))
 
 
 def pack(params: dict, depth: int, dtype: Any) -> dict:
@@ -49,7 +44,7 @@ def pack(params: dict, depth: int, dtype: Any) -> dict:
   blocks = [params[f"block{i}"] for i in range(depth)]
   mods = [b["modulation"] for b in blocks] + [params["final_modulation"]]
   embed_w = params["noise_embed"]["kernel"]
-  noise_pad = _pow2(embed_w.shape[0]) - embed_w.shape[0]
+  noise_pad = fused_transformer.padded_size(embed_w.shape[0]) - embed_w.shape[0]
   out_w, out_b = params["output"]["kernel"], params["output"]["bias"]
   return {
       "embed_w": jnp.pad(embed_w, ((0, noise_pad), (0, 0))).astype(dtype),
@@ -88,7 +83,7 @@ def _modulated_dot(x_ref, shift_ref, scale_ref, w, dtype, chunk):
   x = x_ref[...]
   mean = jnp.mean(x, axis=-1, keepdims=True)
   xc = x - mean
-  rstd = lax.rsqrt(jnp.mean(xc * xc, axis=-1, keepdims=True) + LN_EPS)
+  rstd = lax.rsqrt(jnp.mean(xc * xc, axis=-1, keepdims=True) + fused_transformer.LN_EPS)
 
   def step(c, acc):
     cols = pl.ds(c * chunk, chunk)
@@ -117,19 +112,14 @@ def _fused(packed, z_RxD, noise_RxN, dtype, interpret):
   depth, width = packed["fc1_w"].shape[:2]
   knobs = fused_transformer.tuning()
   cols, chunk = min(knobs["cols"], width), min(knobs["mlp_chunk"], width)
-  padded = _pow2(rows)
+  padded = fused_transformer.padded_size(rows)
   pad_rows = lambda a: jnp.pad(a, ((0, padded - rows), (0, 0)))  # noqa: E731
   z = pad_rows(z_RxD).astype(dtype)
   noise = pad_rows(jnp.pad(noise_RxN, ((0, 0), (0, packed["embed_w"].shape[0] - noise_RxN.shape[1]))))
   noise = noise.astype(dtype)
-  if interpret is None:
-    interpret = jax.default_backend() != "gpu"
-  if not interpret:
+  extra = fused_transformer.launch_options(interpret, knobs)
+  if not extra["interpret"]:
     fused_transformer.check_shapes(z.shape[1], 1, width)
-  extra = {"interpret": interpret}
-  if not interpret:
-    extra["compiler_params"] = plgpu.CompilerParams(num_warps=knobs["num_warps"],
-                                                    num_stages=knobs["num_stages"])
   f32 = jnp.float32
   grid = (width // cols,)
   whole = lambda a: pl.BlockSpec(a.shape, lambda j, n=a.ndim: (0,) * n)  # noqa: E731
@@ -179,6 +169,10 @@ def _fused(packed, z_RxD, noise_RxN, dtype, interpret):
 def apply(params: dict, z: jax.Array, noise: jax.Array, flax_head: Any, interpret: bool | None = None):
   """``flax_head`` (an ``EnergyHead``, adaLN) on its ``params``: z (..., D) and noise (..., N), broadcast
   against each other as the head does -> (..., A) float32."""
+  return _forward(params, z, noise, flax_head, interpret)
+
+
+def _forward(params, z, noise, flax_head, interpret):
   lead = jnp.broadcast_shapes(z.shape[:-1], noise.shape[:-1])
   z_RxD = jnp.broadcast_to(z, lead + z.shape[-1:]).reshape(-1, z.shape[-1])
   noise_RxN = jnp.broadcast_to(noise, lead + noise.shape[-1:]).reshape(-1, noise.shape[-1])
@@ -188,7 +182,7 @@ def apply(params: dict, z: jax.Array, noise: jax.Array, flax_head: Any, interpre
 
 
 def _apply_fwd(params, z, noise, flax_head, interpret):
-  return apply(params, z, noise, flax_head, interpret), (params, z, noise)
+  return _forward(params, z, noise, flax_head, interpret), (params, z, noise)
 
 
 def _apply_bwd(flax_head, interpret, res, g):

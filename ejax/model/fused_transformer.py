@@ -198,21 +198,32 @@ def _depth(params: dict) -> int:
   return sum(1 for name in params if name.startswith("block"))
 
 
-def _fused(params, x_BxLxD, mask_LxL, num_heads, dtype, interpret):
-  batch, length, width = x_BxLxD.shape
+def padded_size(n: int) -> int:
+  """The power of two >= 16 that Triton's tensors take for ``n`` rows or columns."""
+  return max(16, int(pl.next_power_of_2(n)))
+
+
+def launch_options(interpret: bool | None, knobs: dict) -> dict:
+  """``pallas_call``'s interpret flag (the interpreter off the GPU unless told) and, on the GPU, Triton's
+  warps and stages from ``tuning()``'s ``knobs``."""
   if interpret is None:
     interpret = jax.default_backend() != "gpu"
-  if not interpret:
+  if interpret:
+    return {"interpret": True}
+  return {"interpret": False, "compiler_params": plgpu.CompilerParams(num_warps=knobs["num_warps"],
+                                                                      num_stages=knobs["num_stages"])}
+
+
+def _fused(params, x_BxLxD, mask_LxL, num_heads, dtype, interpret):
+  batch, length, width = x_BxLxD.shape
+  knobs = tuning()
+  extra = launch_options(interpret, knobs)
+  if not extra["interpret"]:
     check_shapes(width, num_heads, params["block0"]["fc1"]["kernel"].shape[-1])
-  padded = max(16, int(pl.next_power_of_2(length)))
+  padded = padded_size(length)
   x_BxPxD = jnp.pad(x_BxLxD, ((0, 0), (0, padded - length), (0, 0)))
   mask_PxP = jnp.zeros((padded, padded), bool).at[:length, :length].set(jnp.asarray(mask_LxL, bool))
   bias_PxP = jnp.where(mask_PxP, 0.0, MASKED).astype(jnp.float32)
-  knobs = tuning()
-  extra = {"interpret": interpret}
-  if not interpret:
-    extra["compiler_params"] = plgpu.CompilerParams(num_warps=knobs["num_warps"],
-                                                    num_stages=knobs["num_stages"])
   if knobs["layout"] == "stack":
     out = _stack(pack(params, _depth(params), dtype), x_BxPxD, bias_PxP, num_heads, dtype, knobs, extra)
   else:

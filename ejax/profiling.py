@@ -8,8 +8,11 @@
 op name on the device's timelines (GPU kernels and copies on ``/device:GPU:*``; on a CPU, where there is no
 device timeline, the host's) and ``busy`` is the device's summed kernel time over the wall time of the
 calls. A low ``busy`` says the device waits (launches, the host, synchronisation); a high one with a few
-matmul kernels on top says the step is compute-bound. The trace directory stays, for TensorBoard's profile
-plugin or ui.perfetto.dev.
+matmul kernels on top says the step is compute-bound. Where it waits is in ``idle``: the device's gaps
+between one kernel's end and the next one's start, split at ``GAP_US`` into short ones (kernels queued back
+to back, as in one CUDA graph: each costs the device's launch latency) and long ones (the device waited for
+the host: a sync between calls, or launches the host issued one by one). The trace directory stays, for
+TensorBoard's profile plugin or ui.perfetto.dev.
 """
 
 from __future__ import annotations
@@ -46,11 +49,37 @@ def kind_of(name: str) -> str:
   return next((kind for kind, keys in KINDS if any(k in low for k in keys)), "other")
 
 
+# A gap between two device ops longer than this (microseconds) is the device waiting for the host.
+GAP_US = 10.0
+
+
+def idle_gaps(events: list[dict]) -> list[float]:
+  """The idle gaps (us) on a timeline of complete events: where no event runs between one's end and the
+  next one's start, in time order (overlapping events, e.g. on two streams, leave no gap)."""
+  gaps, end = [], None
+  for e in sorted(events, key=lambda e: float(e["ts"])):
+    start = float(e["ts"])
+    if end is not None and start > end:
+      gaps.append(start - end)
+    end = max(end if end is not None else start, start + float(e["dur"]))
+  return gaps
+
+
+def idle_summary(gaps: list[float], calls: int) -> dict:
+  """Per call: how many gaps and how long in total, short (<= ``GAP_US``) and long ones apart."""
+  short = [g for g in gaps if g <= GAP_US]
+  long = [g for g in gaps if g > GAP_US]
+  return {"gap_us": GAP_US, "short_per_call": len(short) / calls, "short_us_per_call": sum(short) / calls,
+          "long_per_call": len(long) / calls, "long_us_per_call": sum(long) / calls,
+          "median_short_us": sorted(short)[len(short) // 2] if short else 0.0}
+
+
 def top_ops(path: str | pathlib.Path, k: int = 15) -> tuple[list[dict], dict]:
   """(rows, totals) of a Perfetto trace: rows = the ``k`` op names with the most summed time on the device
   timelines (host's if there is no device), each {name, process, total_us, count, share}; totals =
   {"timeline": "device" | "host", "total_us": all ops' time there, "count": how many ops ran there,
-  "span_us": first start to last end, "by_kind": {kind: share of total_us} over every op (``kind_of``)}."""
+  "span_us": first start to last end, "by_kind": {kind: share of total_us} over every op (``kind_of``),
+  "gaps": the timeline's idle gaps in time order (``idle_gaps``)}."""
   events = json.load(gzip.open(path, "rt"))
   events = events["traceEvents"] if isinstance(events, dict) else events
   names = {e["pid"]: e.get("args", {}).get("name", "") for e in events
@@ -72,14 +101,14 @@ def top_ops(path: str | pathlib.Path, k: int = 15) -> tuple[list[dict], dict]:
     kinds[kind_of(name)] += us
   by_kind = {kind: us / total for kind, us in kinds.most_common()} if total else {}
   return rows, {"timeline": timeline, "total_us": total, "count": len(chosen), "span_us": float(span),
-                "by_kind": by_kind}
+                "by_kind": by_kind, "gaps": idle_gaps(chosen)}
 
 
 def profile(fn: Callable[[], object], calls: int, out_dir: str | pathlib.Path, k: int = 15) -> dict:
   """Trace ``calls`` calls of ``fn`` (already compiled and warm) and reduce the trace (``top_ops``).
 
   Returns {"top": rows, "timeline", "op_us_per_call", "ops_per_call", "wall_us_per_call", "busy",
-  "by_kind", "trace": path};
+  "by_kind", "idle": ``idle_summary`` of the timeline's gaps, "trace": path};
   ``busy`` = summed op time / wall time (on the host timeline ops nest, so it can exceed 1 there)."""
   out_dir = pathlib.Path(out_dir)
   out_dir.mkdir(parents=True, exist_ok=True)
@@ -94,7 +123,8 @@ def profile(fn: Callable[[], object], calls: int, out_dir: str | pathlib.Path, k
   op_us = totals["total_us"] / calls
   return {"top": rows, "timeline": totals["timeline"], "op_us_per_call": op_us,
           "ops_per_call": totals["count"] / calls, "wall_us_per_call": wall_us, "by_kind": totals["by_kind"],
-          "busy": op_us / wall_us if wall_us else 0.0, "trace": str(path)}
+          "busy": op_us / wall_us if wall_us else 0.0, "idle": idle_summary(totals["gaps"], calls),
+          "trace": str(path)}
 
 
 def format_top(prof: dict, n: int = 10) -> str:
@@ -102,6 +132,10 @@ def format_top(prof: dict, n: int = 10) -> str:
            f"per call over {prof['wall_us_per_call']:.0f} us wall (busy {prof['busy']:.2f})",
            "  by kind: " + ", ".join(f"{kind} {100 * share:.0f}%"
                                      for kind, share in prof.get("by_kind", {}).items())]
+  if idle := prof.get("idle"):
+    lines.append(f"  idle per call: {idle['short_per_call']:.0f} gaps <= {idle['gap_us']:g} us summing "
+                 f"{idle['short_us_per_call']:.0f} us (median {idle['median_short_us']:.1f}), "
+                 f"{idle['long_per_call']:.1f} longer summing {idle['long_us_per_call']:.0f} us")
   for r in prof["top"][:n]:
     lines.append(f"  {100 * r['share']:5.1f}%  {r['total_us']:10.0f} us  x{r['count']:<5d} {r['name'][:90]}")
   return "\n".join(lines)

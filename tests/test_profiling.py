@@ -27,9 +27,21 @@ def test_top_ops_sums_the_device_timeline_by_op(tmp_path):
   assert [(r["name"], r["total_us"], r["count"]) for r in rows] == [("gemm", 400.0, 2), ("fusion.3", 50.0, 1)]
   assert rows[0]["share"] == pytest.approx(400 / 450) and rows[0]["process"] == "/device:GPU:0"
   assert totals == {"timeline": "device", "total_us": 450.0, "count": 3, "span_us": 490.0,
-                    "by_kind": {"matmul": pytest.approx(400 / 450), "elementwise": pytest.approx(50 / 450)}}
+                    "by_kind": {"matmul": pytest.approx(400 / 450), "elementwise": pytest.approx(50 / 450)},
+                    "gaps": [10.0, 30.0]}  # 310 -> 320 and 370 -> 400
   rows, totals = profiling.top_ops(path, k=1)
   assert len(rows) == 1 and totals["total_us"] == 450.0  # the total counts every op, not just the top k
+
+
+def test_idle_gaps_are_where_nothing_runs_and_split_short_from_long():
+  ev = lambda ts, dur: {"ts": ts, "dur": dur}  # noqa: E731
+  # out of order; the second overlaps the first (another stream): no gap between them
+  events = [ev(100, 5), ev(0, 50), ev(40, 20), ev(62, 3), ev(300, 1)]
+  assert profiling.idle_gaps(events) == [2.0, 35.0, 195.0]
+  assert profiling.idle_gaps([]) == [] and profiling.idle_gaps([ev(0, 1)]) == []
+  summary = profiling.idle_summary([2.0, 35.0, 195.0, 4.0], calls=2)
+  assert summary == {"gap_us": profiling.GAP_US, "short_per_call": 1.0, "short_us_per_call": 3.0,
+                     "long_per_call": 1.0, "long_us_per_call": 115.0, "median_short_us": 4.0}
 
 
 def test_profile_captures_a_trace_of_the_calls(tmp_path):
@@ -39,7 +51,9 @@ def test_profile_captures_a_trace_of_the_calls(tmp_path):
   prof = profiling.profile(lambda: f(x).block_until_ready(), 3, tmp_path / "prof")
   assert prof["trace"].endswith(".trace.json.gz") and prof["top"] and prof["wall_us_per_call"] > 0
   assert prof["timeline"] in ("host", "device") and prof["op_us_per_call"] > 0
-  assert profiling.format_top(prof).count("\n") == min(len(prof["top"]), 10) + 1
+  assert profiling.format_top(prof).count("\n") == min(len(prof["top"]), 10) + 2
+  assert prof["idle"]["gap_us"] == profiling.GAP_US and prof["idle"]["short_us_per_call"] >= 0
+  assert "idle per call: " in profiling.format_top(prof)
   assert sum(prof["by_kind"].values()) == pytest.approx(1.0)
   with pytest.raises(FileNotFoundError, match="no \\*.trace.json.gz"):
     profiling.trace_file(tmp_path / "empty")

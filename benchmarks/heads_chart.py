@@ -62,12 +62,25 @@ def rows_for_groups(path: pathlib.Path, latency_rows: list[dict], variant: str =
     out.append(_row(f"{path}:{g['label']}", g["label"], want, g["params"], g["episodes"] * len(g["seeds"]),
                     g["max_reward"], g["success"], g["success_pooled_ci95"],
                     latency_of(g["label"], want, latency_rows, variant), record.get("device"),
-                    record.get("commit")))
+                    record.get("commit")) | {"steps": g.get("steps"), "batch_size": g.get("batch_size")})
   return out
 
 
-def table(rows: list[dict], latency: dict) -> str:
-  lines = [f"Latency: {latency['device']}, batch 1, commit {latency['commit']}, `{latency['command']}`.", "",
+def provenance(rows: list[dict], latency: dict, variant: str) -> tuple[str, str]:
+  """Where the latencies and where the scores came from (card, batch, commit): the chart's caption."""
+  lat = f"latency: {latency['device']}, batch 1, variant {variant}, commit {latency['commit']}"
+  devices = ", ".join(dict.fromkeys(r["device"] or "device not recorded" for r in rows))
+  commits = ", ".join(dict.fromkeys(r["commit"] or "not recorded" for r in rows))
+  episodes = "/".join(dict.fromkeys(str(r["episodes"]) for r in rows))
+  trained = "/".join(dict.fromkeys(f"{r['steps']} steps at batch {r['batch_size']}" for r in rows
+                                   if r.get("steps")))
+  trained = f"{trained}, " if trained else ""
+  return lat, f"scores: {devices}, commit {commits}, {trained}{episodes} episodes per row"
+
+
+def table(rows: list[dict], latency: dict, variant: str = "actor") -> str:
+  lat, scores = provenance(rows, latency, variant)
+  lines = [f"{lat[0].upper()}{lat[1:]}, `{latency['command']}`.", f"{scores[0].upper()}{scores[1:]}.", "",
            "| run | head | sampler | params | latency median / p99 (ms) | score | success (95% CI) "
            "| episodes |",
            "|---|---|---|---|---|---|---|---|"]
@@ -79,7 +92,7 @@ def table(rows: list[dict], latency: dict) -> str:
   return "\n".join(lines) + "\n"
 
 
-def plot(rows: list[dict], latency: dict, path: pathlib.Path) -> None:
+def plot(rows: list[dict], latency: dict, path: pathlib.Path, variant: str = "actor") -> None:
   import matplotlib
   matplotlib.use("Agg")
   import matplotlib.pyplot as plt
@@ -104,8 +117,8 @@ def plot(rows: list[dict], latency: dict, path: pathlib.Path) -> None:
   ax.set_xlabel("batch-1 latency, median (ms, log scale)")
   ax.set_ylabel("PushT score (DP's mean max coverage)")
   ax.set_ylim(0, 1)
-  ax.set_title(f"PushT: score vs latency (area: parameters)\n{latency['device']}, batch 1, "
-               f"commit {latency['commit']}", fontsize=9)
+  ax.set_title("PushT: score vs latency (area: parameters)\n" + "\n".join(provenance(rows, latency, variant)),
+               fontsize=8)
   fig.tight_layout()
   fig.savefig(path, dpi=120)
   plt.close(fig)
@@ -127,10 +140,10 @@ def main(argv=None) -> int:
   rows += [r for g in args.groups for r in rows_for_groups(pathlib.Path(g), latency["rows"], args.variant)]
   out = pathlib.Path(args.out)
   out.parent.mkdir(parents=True, exist_ok=True)
-  out.with_suffix(".md").write_text(table(rows, latency))
-  plot(rows, latency, out.with_suffix(".png"))
+  out.with_suffix(".md").write_text(table(rows, latency, args.variant))
+  plot(rows, latency, out.with_suffix(".png"), args.variant)
   out.with_suffix(".json").write_text(json.dumps({"rows": rows, "latency_record": args.latency}, indent=2))
-  print(table(rows, latency))
+  print(out.with_suffix(".md").read_text())
   return 0
 
 

@@ -154,17 +154,21 @@ def test_heads_chart_joins_runs_with_their_latency_rows(tmp_path):
     run = tmp_path / name
     run.mkdir()
     (run / "config.json").write_text(json.dumps({"model": {**model, "compute_dtype": "float32"}}))
-    (run / "report.json").write_text(json.dumps({"params": 1000, "final_eval": {
-        "episodes": 1000, "score": success + 0.1, "success": {"mean": success, "ci95": [success - 0.03,
-                                                                                        success + 0.03]}}}))
+    final = {"episodes": 1000, "score": success + 0.1,
+             "success": {"mean": success, "ci95": [success - 0.03, success + 0.03]}}
+    (run / "report.json").write_text(json.dumps({"params": 1000, "device": "gpu:G", "commit": "def",
+                                                 "final_eval": final}))
     runs += ["--run", str(run)]
   chart = script("heads_chart")
   assert chart.main(["--latency", str(latency), *runs, "--out", str(tmp_path / "heads")]) == 0
   rows = json.loads((tmp_path / "heads.json").read_text())["rows"]
   assert [(r["head"], r["sampler"], r["latency_median_ms"]) for r in rows] == [
       ("energy", "one-pass", 0.2), ("diffusion", "ddim-10", 1.1)]
-  assert "| d | diffusion | ddim-10 | 0.00 M | 1.100 / 2.200 | 0.700 | 0.600 (0.570-0.630) | 1000 |" in (
-      tmp_path / "heads.md").read_text()
+  md = (tmp_path / "heads.md").read_text()
+  assert "| d | diffusion | ddim-10 | 0.00 M | 1.100 / 2.200 | 0.700 | 0.600 (0.570-0.630) | 1000 |" in md
+  # the caption says where each half came from: latency's card and commit, the scores' own
+  assert md.startswith("Latency: cpu, batch 1, variant actor, commit abc, `x`.\n"
+                       "Scores: gpu:G, commit def, 1000 episodes per row.\n")
   assert cv2.imread(str(tmp_path / "heads.png")) is not None
   mse = {"model": {"head": "mse", "compute_dtype": "float32"}}
   (tmp_path / "e" / "config.json").write_text(json.dumps(mse))
@@ -205,6 +209,8 @@ def test_group_sweep_trains_variants_in_one_graph_and_evaluates_them(tmp_path, p
                                                  "command": "x"}))
   assert script("heads_chart").main(["--latency", str(tmp_path / "lat.json"), "--groups",
                                      str(tmp_path / "group_sweep.json"), "--out", str(tmp_path / "h")]) == 0
+  assert "Scores: cpu:cpu x1, commit " in (tmp_path / "h.md").read_text()
+  assert ", 10 steps at batch " in (tmp_path / "h.md").read_text()
   chart = json.loads((tmp_path / "h.json").read_text())["rows"]
   assert [(r["sampler"], r["latency_median_ms"], r["success"]) for r in chart] == [
       (r["sampler"], m, r["success"]) for r, m in zip(out["rows"], (0.3, 0.3, 1.0, 0.5))]

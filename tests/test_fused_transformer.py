@@ -105,7 +105,7 @@ def test_batches_above_max_batch_take_flax_path(setup, monkeypatch):
 
 @pytest.mark.parametrize("layout, launches, settings", [
     ("stack", 1, "num_stages = 2 : i32, num_warps = 8 : i32"),
-    ("layers", 4 * 8, "num_stages = 2 : i32, num_warps = 4 : i32")])
+    ("layers", 4 * 8, "num_stages = 2 : i32, num_warps = 8 : i32")])
 def test_kernel_lowers_to_triton_for_a_cuda_gpu(layout, launches, settings, monkeypatch):
   """Without a GPU: the paper's stack (8 x 256, 4 heads, bf16, 18 tokens) lowers through Pallas's Triton
   path for CUDA, one Triton call (stack) or four per block (layers) with the default launch settings.

@@ -131,13 +131,14 @@ def tuning() -> dict:
   heads or column blocks, so many SMs share the weight reads; ``stack``: the whole stack as one program per
   sequence. ``stack``'s 8 warps x 2 stages were the fastest of latency_actor.sh's sweep on an H200
   (2026-12-23: 0.665 ms, slower than flax's 0.491, one SM reading every weight); its 3 stages need 287 kB of
-  shared memory, more than the 227 kB of an H100 or H200 SM, and fail to launch. ``layers``' settings are
-  not yet measured."""
+  shared memory, more than the 227 kB of an H100 or H200 SM, and fail to launch. ``layers`` at 8 warps (2
+  stages, column block 32, MLP chunk 128) was the fastest of its sweep on an H100 (2026-12-23: 0.543 ms,
+  against 0.572-0.604 at 4 warps and flax's 0.496 on the same machine)."""
   env = os.environ.get
   layout = env("EJAX_PALLAS_LAYOUT", "layers")
   if layout not in LAYOUTS:
     raise ValueError(f"EJAX_PALLAS_LAYOUT={layout!r}; valid: {LAYOUTS}")
-  warps, stages = (8, 2) if layout == "stack" else (4, 2)
+  warps, stages = 8, 2
   return {"layout": layout, "num_warps": int(env("EJAX_PALLAS_WARPS", warps)),
           "num_stages": int(env("EJAX_PALLAS_STAGES", stages)),
           "mlp_chunk": int(env("EJAX_PALLAS_MLP_CHUNK", MLP_CHUNK)),

@@ -13,6 +13,11 @@ between one kernel's end and the next one's start, split at ``GAP_US`` into shor
 to back, as in one CUDA graph: each costs the device's launch latency) and long ones (the device waited for
 the host: a sync between calls, or launches the host issued one by one). The trace directory stays, for
 TensorBoard's profile plugin or ui.perfetto.dev.
+
+Under a profiler XLA:GPU runs its command buffers (CUDA graphs) as plain kernel sequences unless
+``XLA_FLAGS=--xla_enable_command_buffers_during_profiling=true``, so by default a profile's wall time and
+idle gaps describe launches one by one, not the graphs a timed call runs; compare an unprofiled call with
+``--xla_gpu_enable_command_buffer=`` (graphs off) to see what the graphs save.
 """
 
 from __future__ import annotations

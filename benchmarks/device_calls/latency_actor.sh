@@ -7,7 +7,8 @@
 # (model.attention_impl=pallas, ejax/model/fused_transformer.py; four launches per block, spread over heads
 # and column blocks; the energy head as 9 more, ejax/model/fused_head.py), energy and diffusion heads, with
 # each row's largest difference from flax's z and chunk (max_abs_vs_flax, chunk_max_abs_vs_flax) and a
-# profile (kernels and the device's idle gaps); the same machine's flax row, profiled too; a sweep of the
+# profile (kernels and the device's idle gaps, CUDA graphs kept on under the profiler); the same machine's
+# flax row, profiled too; both again with XLA's command buffers off (an unprofiled A/B); a sweep of the
 # layers layout's settings around the 8 warps that were fastest on an H100 (2026-12-23, when the diffusion
 # head's rows under pallas were measured too); the fused stack with flax's head; the one-program "stack"
 # layout (measured slower on 2026-12-23) for comparison.
@@ -19,11 +20,17 @@ source benchmarks/device_env.sh || exit 1
 R=runs/A; mkdir -p $R
 want() { [[ " ${PARTS:-pallas actor attn triton image train} " == *" $1 "* ]]; }
 if want pallas; then
-el latency fused pallas layers, with the same machine's flax row, both profiled
-python benchmarks/latency.py --heads energy --dtypes bfloat16 --set model.attention_impl=pallas \
+el latency fused pallas layers, with the same machine's flax row, both profiled with their CUDA graphs on
+PROF_CB="--xla_enable_command_buffers_during_profiling=true"  # else the profiler runs graphs kernel by kernel
+XLA_FLAGS=$PROF_CB python benchmarks/latency.py --heads energy --dtypes bfloat16 --set model.attention_impl=pallas \
   --variants jit actor_const --calls 1000 --profile $R/prof_pallas --out $R/latency_pallas.json
-python benchmarks/latency.py --heads energy --dtypes bfloat16 --variants actor_const --calls 1000 \
-  --profile $R/prof_pallas_flax --out $R/latency_pallas_flax_baseline.json   # for the ratio and the idle gaps
+XLA_FLAGS=$PROF_CB python benchmarks/latency.py --heads energy --dtypes bfloat16 --variants actor_const \
+  --calls 1000 --profile $R/prof_pallas_flax --out $R/latency_pallas_flax_baseline.json  # ratio, idle gaps
+el the same two with command buffers off: what the graphs save each of them
+for impl in pallas flax; do
+  XLA_FLAGS="--xla_gpu_enable_command_buffer=" python benchmarks/latency.py --heads energy --dtypes bfloat16 \
+    --set model.attention_impl=$impl --variants actor_const --calls 1000 --out $R/latency_${impl}_nocb.json
+done
 for knobs in "8 64 128" "8 16 128" "8 32 256" "8 32 64"; do  # layers: warps, column block, MLP chunk
   set -- $knobs                                               # (default 8, 32, 128)
   EJAX_PALLAS_WARPS=$1 EJAX_PALLAS_COLS=$2 EJAX_PALLAS_MLP_CHUNK=$3 python benchmarks/latency.py --heads energy \

@@ -26,6 +26,7 @@ import math
 import os
 import pathlib
 import shlex
+import textwrap
 import time
 from collections.abc import Mapping, Sequence
 
@@ -383,5 +384,12 @@ def plot_rows(ax, rows: Sequence[dict], label: str, metric: str = "success", tit
     ax.plot(np.full(len(r[f"{metric}_per_seed"]), i), r[f"{metric}_per_seed"], "k.", ms=4)
   ax.set_xticks(x, [str(r.get(label, r["group"])) for r in rows])
   ax.set_ylabel(f"{metric} (mean over seeds, 95% CI)")
-  ax.set_title(title, fontsize=8)
+  ax.set_title(wrap_to_axes(ax, title, fontsize=8), fontsize=8)
   return ax
+
+
+def wrap_to_axes(ax, text: str, fontsize: float) -> str:
+  """``text`` with each line folded to the axes' width (a caption must not run into the next panel)."""
+  inches = ax.get_position().width * ax.figure.get_figwidth()
+  chars = max(20, int(inches * 72 / (0.55 * fontsize)))  # ~0.55 em per character of DejaVu Sans
+  return "\n".join(textwrap.fill(line, chars) if line else line for line in text.split("\n"))

@@ -326,3 +326,18 @@ def test_notebook_settings_from_the_environment():
   cached = sweep.notebook_settings({"EJAX_NOTEBOOK_SIZE": "full", "EJAX_NOTEBOOK_CHUNK": "4",
                                     "EJAX_NOTEBOOK_CACHE": "runs/nb"})
   assert cached["group_options"] == {"chunk": 4, "cache_dir": "runs/nb"}
+
+
+def test_a_figure_caption_folds_to_its_panel():
+  import matplotlib
+  matplotlib.use("Agg")
+  import matplotlib.pyplot as plt
+  fig, (narrow, _) = plt.subplots(1, 2, figsize=(6, 3))
+  caption = "gpu:NVIDIA H100 80GB HBM3 x1, batch 1024, commit 1900e09, 3 seeds x 500 episodes"
+  folded = sweep.wrap_to_axes(narrow, f"PushT success vs width\n{caption}", fontsize=8)
+  lines = folded.split("\n")
+  assert lines[0] == "PushT success vs width" and len(lines) > 2  # the caption took more than one line
+  assert " ".join(lines[1:]) == caption  # folded at spaces, nothing lost
+  wide = plt.figure(figsize=(12, 3)).add_subplot()
+  assert sweep.wrap_to_axes(wide, caption, fontsize=8) == caption  # it fits: left alone
+  plt.close("all")

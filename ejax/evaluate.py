@@ -11,8 +11,11 @@ non-finite failure.
 
 Several checkpoints of one architecture, and several energy-noise scales (``--noise-scale 0.5 1``), are
 evaluated in one graph: ``vmap`` over stacked (params, noise scale) variants. ``--samples 1 8`` draws K
-chunks per re-plan and runs their medoid (``Policy.chunk``), and ``--action-steps 4 8`` executes Ta actions
-of each chunk before re-planning (Diffusion Policy: 8); one graph per (K, Ta). ``--diagnose DIR`` writes
+chunks per re-plan and runs their medoid (``Policy.chunk``), ``--action-steps 4 8`` executes Ta actions
+of each chunk before re-planning (Diffusion Policy: 8), and ``--replan-noise fresh held`` draws new head
+noise at every re-plan (the default) or holds each episode's first draw for the whole episode (the same
+noise, so a similar observation gets a similar chunk and the policy does not switch modes at every
+re-plan); one graph per (K, Ta, noise). ``--diagnose DIR`` writes
 where the first checkpoint fails (``ejax.diagnose``: a per-episode CSV, the starts coloured by score, videos
 of the worst episodes), recorded in the same graph as its scores.
 
@@ -67,14 +70,23 @@ def recorded_state_fn(env) -> Callable:
   return getattr(env, "record_state", None) or (lambda state: state.obs["state"])
 
 
+REPLAN_NOISE = ("fresh", "held")
+
+
 def make_rollout(env, act_fn: ActFn, obs_fn: Callable, obs_horizon: int, n_action_steps: int,
-                 max_steps: int, record: int = 0):
+                 max_steps: int, record: int = 0, replan_noise: str = "fresh"):
   """Returns ``rollout(params, init_states_Nx5, key) -> (results, trace)``, pure and jittable.
+
+  ``replan_noise``: "fresh" gives each re-planning round its own key (``fold_in(key, round)``), "held"
+  gives every round ``key`` itself, so each episode's policy noise is drawn once and held (the act
+  function's draws are a function of the key and the episode's place in the batch).
 
   ``obs_fn(env_obs_batched) -> (N, O)``, or a pytree of (N, ...) arrays (frames + low-dim); ``record``
   > 0 keeps every step's recorded state (the env's ``record_state(state)``, default ``obs["state"]``:
   what its ``render_state`` draws), action and reward of the first ``record`` episodes in ``trace``,
   and the recorded state after reset as ``initial_state`` (for videos and MCAP logs)."""
+  if replan_noise not in REPLAN_NOISE:
+    raise ValueError(f"replan_noise={replan_noise!r}; valid: {REPLAN_NOISE}")
   num_rounds = math.ceil(max_steps / n_action_steps)
   step_v = jax.vmap(env.step)
   record_v = jax.vmap(recorded_state_fn(env))
@@ -98,7 +110,8 @@ def make_rollout(env, act_fn: ActFn, obs_fn: Callable, obs_horizon: int, n_actio
 
     def plan(carry, round_idx):
       state, hist = carry
-      act_NxTaxA = act_fn(params, hist, jax.random.fold_in(key, round_idx))
+      round_key = key if replan_noise == "held" else jax.random.fold_in(key, round_idx)
+      act_NxTaxA = act_fn(params, hist, round_key)
       carry, out = jax.lax.scan(env_step, (state, hist), jnp.swapaxes(act_NxTaxA, 0, 1))
       return carry, out
 
@@ -212,10 +225,10 @@ def variant_act_fn(pol: policy_lib.Policy) -> ActFn:
 
 def evaluate_params(pol: policy_lib.Policy, env, params_stack, num_episodes: int, key: jax.Array,
                     max_steps: int, seed_start: int = 100000, record: int = 0, noise_scale_K=None,
-                    mesh: jax.sharding.Mesh | None = None):
+                    mesh: jax.sharding.Mesh | None = None, replan_noise: str = "fresh"):
   """Evaluate K stacked parameter sets (leading axis K), each with its noise scale (default: the policy's,
   the config's ``model.noise_scale``), on the same episodes in one graph, the episodes split over ``mesh``
-  (default: every device).
+  (default: every device); ``replan_noise`` as ``make_rollout``'s.
 
   Returns (per-variant list of per-episode numpy results, trace of the first variant, timings)."""
   k = jax.tree.leaves(params_stack)[0].shape[0]
@@ -223,7 +236,7 @@ def evaluate_params(pol: policy_lib.Policy, env, params_stack, num_episodes: int
                               jnp.float32)
   variants = {"params": params_stack, "noise_scale": noise_scale_K}
   rollout = make_rollout(env, variant_act_fn(pol), pol.obs_vector, pol.obs_horizon, pol.n_action_steps,
-                         max_steps, record)
+                         max_steps, record, replan_noise)
   rollout = in_chunks(rollout, episodes_per_chunk(env, k), record)  # vmapped over the K variants below
   mesh = mesh or sharding.make_mesh()
   sweep = jax.jit(jax.vmap(rollout, in_axes=(0, None, None)), out_shardings=sharding.replicated(mesh),
@@ -313,6 +326,9 @@ def parse_args(argv):
   p.add_argument("--action-steps", type=int, nargs="+", default=None,
                  help="actions executed per chunk before re-planning (each Ta its own graph; default: the "
                       "config's data.n_action_steps)")
+  p.add_argument("--replan-noise", nargs="+", choices=REPLAN_NOISE, default=["fresh"],
+                 help="head noise at each re-plan: fresh draws (default) or each episode's first draw held "
+                      "(each its own graph)")
   p.add_argument("--out", default=None, help="write the summary JSON here")
   p.add_argument("--diagnose", default=None, metavar="DIR",
                  help="where the first checkpoint fails (ejax.diagnose): per-episode CSV, a map of the "
@@ -331,11 +347,11 @@ def parse_args(argv):
 
 
 def write_diagnosis(args, env, results: dict, trace: dict, episodes: int, k: int, ta: int,
-                    commit: str) -> None:
+                    commit: str, replan_noise: str = "fresh") -> None:
   from ejax import diagnose
   seeds_N = np.arange(args.seed_start, args.seed_start + episodes)
-  caption = (f"{args.ckpt[0]}, noise {args.noise_scale[0]}, K {k}, Ta {ta}, {episodes} episodes from seed "
-             f"{args.seed_start}; {report.device_name()}, commit {commit}")
+  caption = (f"{args.ckpt[0]}, noise {args.noise_scale[0]} ({replan_noise}), K {k}, Ta {ta}, {episodes} "
+             f"episodes from seed {args.seed_start}; {report.device_name()}, commit {commit}")
   summary = diagnose.write(args.diagnose, env, seeds_N, initial_states(episodes, args.seed_start, env),
                            results, trace, args.videos, caption)
   counts = ", ".join(f"{name} {n}" for name, n in summary["bands"].items())
@@ -376,29 +392,30 @@ def main(argv=None) -> int:
           for scale in args.noise_scale]
   params_stack, noise_scale_K = stack([r[3] for r in runs]), [r[2] for r in runs]
   rows, timings = [], []
-  print(f"{'checkpoint':32s} {'step':>7s} {'noise':>5s} {'K':>3s} {'Ta':>3s} {'score':>7s} {'95% CI':>15s} "
-        f"{'success':>8s} {'95% CI':>15s}")
-  for k in args.samples or [pol.inference_samples]:
-    for ta in args.action_steps or [pol.n_action_steps]:
-      pol_k = dataclasses.replace(pol, inference_samples=k, n_action_steps=ta)
-      diagnose_here = bool(args.diagnose) and not timings  # the first (K, Ta) graph records every episode
-      per_variant, trace, timing = evaluate_params(pol_k, env, params_stack, episodes,
-                                                   jax.random.key(args.seed), cfg.eval.max_steps,
-                                                   args.seed_start, noise_scale_K=noise_scale_K,
-                                                   record=episodes if diagnose_here else 0)
-      timings.append(dict(timing, inference_samples=k, action_steps=ta))
-      if diagnose_here:
-        write_diagnosis(args, env, per_variant[0], trace, episodes, k, ta, started)
-      for (ckpt, rec, scale, _), res in zip(runs, per_variant):
-        s = summarize(res)
-        rows.append({"ckpt": ckpt, "step": rec["step"], "noise_scale": scale, "inference_samples": k,
-                     "action_steps": ta, "max_steps": cfg.eval.max_steps, **s})
-        ms, ss = s["max_reward"], s["success"]
-        print(f"{ckpt:32s} {rec['step']:7d} {scale:5.2f} {k:3d} {ta:3d} {ms['mean']:7.3f} "
-              f"[{ms['ci95'][0]:.3f}, {ms['ci95'][1]:.3f}] {ss['mean']:8.3f} "
-              f"[{ss['ci95'][0]:.3f}, {ss['ci95'][1]:.3f}]")
-      print(f"{len(runs)} variant(s) x {episodes} episodes in one graph (K = {k}, Ta = {ta}): compile "
-            f"{timing['compile_s']:.1f} s, run {timing['run_s']:.2f} s")
+  print(f"{'checkpoint':32s} {'step':>7s} {'noise':>5s} {'K':>3s} {'Ta':>3s} {'replan':>6s} {'score':>7s} "
+        f"{'95% CI':>15s} {'success':>8s} {'95% CI':>15s}")
+  graphs = [(k, ta, rn) for k in args.samples or [pol.inference_samples]
+            for ta in args.action_steps or [pol.n_action_steps] for rn in args.replan_noise]
+  for k, ta, rn in graphs:
+    pol_k = dataclasses.replace(pol, inference_samples=k, n_action_steps=ta)
+    diagnose_here = bool(args.diagnose) and not timings  # the first graph records every episode
+    per_variant, trace, timing = evaluate_params(pol_k, env, params_stack, episodes,
+                                                 jax.random.key(args.seed), cfg.eval.max_steps,
+                                                 args.seed_start, noise_scale_K=noise_scale_K,
+                                                 record=episodes if diagnose_here else 0, replan_noise=rn)
+    timings.append(dict(timing, inference_samples=k, action_steps=ta, replan_noise=rn))
+    if diagnose_here:
+      write_diagnosis(args, env, per_variant[0], trace, episodes, k, ta, started, rn)
+    for (ckpt, rec, scale, _), res in zip(runs, per_variant):
+      s = summarize(res)
+      rows.append({"ckpt": ckpt, "step": rec["step"], "noise_scale": scale, "inference_samples": k,
+                   "action_steps": ta, "replan_noise": rn, "max_steps": cfg.eval.max_steps, **s})
+      ms, ss = s["max_reward"], s["success"]
+      print(f"{ckpt:32s} {rec['step']:7d} {scale:5.2f} {k:3d} {ta:3d} {rn:>6s} {ms['mean']:7.3f} "
+            f"[{ms['ci95'][0]:.3f}, {ms['ci95'][1]:.3f}] {ss['mean']:8.3f} "
+            f"[{ss['ci95'][0]:.3f}, {ss['ci95'][1]:.3f}]")
+    print(f"{len(runs)} variant(s) x {episodes} episodes in one graph (K = {k}, Ta = {ta}, {rn} noise): "
+          f"compile {timing['compile_s']:.1f} s, run {timing['run_s']:.2f} s")
   if args.out:
     report.write_benchmark(args.out, rows, "-m ejax.evaluate", sys.argv[1:] if argv is None else argv,
                            commit=started, timing=timings[0], timings=timings)

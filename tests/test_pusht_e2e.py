@@ -143,11 +143,12 @@ def test_evaluate_cli_builds_one_graph_per_samples_and_action_steps(trained, mon
   policy draws K chunks and executes Ta actions, and every checkpoint x noise scale is a variant in each;
   without --noise-scale, the checkpoint's own (its config's model.noise_scale)."""
   _, _, _, workdir = trained
-  graphs, scales = [], []
+  graphs, scales, replans = [], [], []
 
   def fake_evaluate_params(pol, env, params_stack, num_episodes, key, max_steps, seed_start,
-                           noise_scale_K=None, record=0):
+                           noise_scale_K=None, record=0, replan_noise="fresh"):
     graphs.append((pol.inference_samples, pol.n_action_steps, len(noise_scale_K), num_episodes))
+    replans.append(replan_noise)
     scales.append(list(noise_scale_K))
     assert max_steps == env.max_steps == 7  # --max-steps reaches the rollout and the env's truncation
     ones = np.ones(num_episodes, np.float32)
@@ -161,6 +162,15 @@ def test_evaluate_cli_builds_one_graph_per_samples_and_action_steps(trained, mon
                         "--samples", "1", "4", "--action-steps", "4", "8", "--max-steps", "7",
                         "--out", str(out)]) == 0
   assert graphs == [(1, 4, 2, 3), (1, 8, 2, 3), (4, 4, 2, 3), (4, 8, 2, 3)]
+  assert replans == ["fresh"] * 4  # the default: new noise at every re-plan
+  assert evaluate.main(["--ckpt", str(workdir), "--episodes", "3", "--max-steps", "7", "--replan-noise",
+                        "fresh", "held", "--out", str(tmp_path / "held.json")]) == 0
+  assert replans[4:] == ["fresh", "held"] and graphs[4:] == [(1, 8, 1, 3)] * 2  # a graph each
+  held_rows = json.loads((tmp_path / "held.json").read_text())["rows"]
+  assert [r["replan_noise"] for r in held_rows] == ["fresh", "held"]
+  del graphs[4:], replans[4:]
+  with pytest.raises(SystemExit):
+    evaluate.main(["--ckpt", str(workdir), "--replan-noise", "once"])
   summary = json.loads(out.read_text())
   assert summary["device"] == report.device_name() and summary["commit"] == report.git_commit()
   assert summary["command"].startswith(f"python -m ejax.evaluate --ckpt {workdir} --episodes 3")
@@ -195,7 +205,7 @@ def test_noise_per_chunk_evaluation_shares_one_draw_per_chunk(trained, monkeypat
   seen = []
 
   def fake_evaluate_params(pol, env, params_stack, num_episodes, key, max_steps, seed_start,
-                           noise_scale_K=None, record=0):
+                           noise_scale_K=None, record=0, replan_noise="fresh"):
     seen.append(policy_net.draw_noise(pol.net, jax.random.key(0), 1, 3, pol.noise_dist).shape)
     ones = np.ones(num_episodes, np.float32)
     res = {k: ones for k in ("max_reward", "success", "final_coverage", "length")} | {"nonfinite": ones * 0}

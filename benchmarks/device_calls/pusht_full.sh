@@ -2,7 +2,7 @@
 # mirrored training episodes = 12,000 steps at batch 1024, dropout 0.1; bf16), a 1,000-episode evaluation every
 # EVERY steps (the paper's protocol number: the mean of the best 3) and a final one on 1,000 episodes, with the
 # wall times of training and evaluation in report.json; then, on its final checkpoint, the re-planning sweep
-# (`ejax.evaluate --replan-noise fresh held --action-steps 4 8`: new head noise at every re-plan or each
+# (`ejax.evaluate --replan-noise fresh held --action-steps 8 4`: new head noise at every re-plan or each
 # episode's first draw held, re-planning every 8 or 4 steps; REPLAN=0 skips it) and, with DIAGNOSE=1 (run
 # 2026-12-20), `ejax.evaluate --diagnose` (per-episode table, map of the starts, videos of the 8 worst). Then,
 # in what is left of the call, groups on

@@ -79,10 +79,33 @@ def step_counts(train_cfg, num_windows: int) -> tuple[int, int]:
   return math.ceil(total / k) * k, steps_per_epoch
 
 
+RNG_IMPLS = ("threefry", "rbg")
+
+
+def check_rng_impl(impl: str) -> str:
+  if impl not in RNG_IMPLS:
+    raise config.ConfigError(f"train.rng_impl={impl!r}; valid: {', '.join(RNG_IMPLS)}")
+  return impl
+
+
+def step_key(key: jax.Array, impl: str = "threefry") -> jax.Array:
+  """The key a step's loss draws its dropout masks, head noise and crops from: the step's threefry key
+  itself, or (``train.rng_impl=rbg``) an ``rbg`` key made from its bits, whose draws are XLA's
+  RngBitGenerator (Philox on GPUs) instead of threefry's hash computed in integer ops. Dropout's masks are
+  most of a step's random numbers (~86 M at batch 1024 for the PushT model: both residual branches and the
+  attention weights of 8 layers). Either way a pure function of the step's key: resume is unchanged. But
+  rbg's draws under ``vmap`` are not those of the unbatched call, so a model trained in a group
+  (``ejax.sweep``) no longer equals the same seed trained alone, as it does under threefry."""
+  if check_rng_impl(impl) == "threefry":
+    return key
+  return jax.random.wrap_key_data(jax.random.bits(key, (4,), jnp.uint32), impl="rbg")
+
+
 def make_trainer(cfg: ml_collections.ConfigDict, mesh: jax.sharding.Mesh | None = None) -> Trainer:
   """``mesh``: default ``sharding.make_mesh(cfg.train.num_devices)``; the windows go on it replicated."""
   mesh = mesh or sharding.make_mesh(cfg.train.num_devices)
   sharding.check_divisible(cfg.train.batch_size, mesh, "train.batch_size")
+  check_rng_impl(cfg.train.get("rng_impl", "threefry"))
   train_data, val_data, stats, info = datasets.build(cfg.data, cfg.seed)
   train_data, val_data = sharding.put((train_data, val_data), sharding.replicated(mesh))
   net = policy_net.build(cfg.model, info["action_dim"], cfg.data.obs_horizon, cfg.data.horizon)
@@ -119,6 +142,7 @@ def model_obs(net: policy_net.PolicyNet, batch: dict, key_aug: jax.Array | None 
 
 
 def loss_fn(net: policy_net.PolicyNet, cfg, params, batch: dict, key: jax.Array, augment: bool = True):
+  key = step_key(key, cfg.train.get("rng_impl", "threefry"))
   key_noise, key_drop = jax.random.split(key)
   obs = model_obs(net, batch, jax.random.fold_in(key, 2) if augment else None)
   if cfg.model.head == "diffusion":

@@ -90,6 +90,7 @@ def base_config() -> ml_collections.ConfigDict:
   cfg.train.num_devices = 0           # devices of the data mesh (0: every device of every process)
   cfg.train.param_sharding = "replicated"  # replicated | fsdp (large arrays split over the data axis)
   cfg.train.fsdp_min_size = 1 << 16   # fsdp: arrays with fewer elements stay replicated
+  cfg.train.rng_impl = "threefry"     # threefry | rbg: dropout masks and noise from XLA's RngBitGenerator
 
   cfg.eval = ml_collections.ConfigDict()
   cfg.eval.enabled = False

@@ -162,3 +162,33 @@ def test_benchmark_records_name_the_commit_their_script_started_from(tmp_path, m
   assert len(calls) >= 8 and all("commit=started" in c for found in calls.values() for c in found), calls
   at_end = [p.name for p in scripts if '"commit": report.git_commit()' in p.read_text()]
   assert at_end == ["env_throughput.py"], at_end  # its header is written before the run
+
+
+def test_rbg_keys_draw_dropout_and_noise_from_the_rng_bit_generator_and_still_learn():
+  """``train.rng_impl=rbg``: the step's random numbers come from XLA's RngBitGenerator instead of
+  threefry's integer hash (what the lowered step says), the step stays a pure function of its key, and the
+  model learns as with threefry."""
+  cfg = smoke("train.rng_impl=rbg", "model.dropout=0.1", "train.num_steps=150", "train.steps_per_call=5",
+              "optim.lr=3e-3")
+  tr = train.make_trainer(cfg)
+  state = train.init_state(tr, jax.random.key(0))
+  batch = train.batch_for_step(tr, tr.train_data, jax.random.key(1), jnp.int32(0))
+  step = jax.jit(train.make_train_step(tr))
+  text = step.lower(state, batch, jax.random.key(2)).as_text()
+  threefry = jax.jit(train.make_train_step(train.make_trainer(smoke("model.dropout=0.1"))))
+  assert "rng_bit_generator" in text
+  assert "rng_bit_generator" not in threefry.lower(state, batch, jax.random.key(2)).as_text()
+  s1, m1 = step(state, batch, jax.random.key(2))
+  s2, m2 = step(state, batch, jax.random.key(2))
+  chex.assert_trees_all_equal(s1.params, s2.params)
+  assert float(step(state, batch, jax.random.key(3))[1]["loss"]) != float(m1["loss"])
+  k = train.keys(cfg)
+  state = train.init_state(tr, k["init"])
+  run = train.make_run_steps(tr, max_traces=1)
+  losses = []
+  for _ in range(30):
+    state, m = run(state, tr.train_data, k["data"], k["train"])
+    losses.append(float(m["loss"]))
+  assert np.mean(losses[-5:]) < 0.6 * np.mean(losses[:2]), losses
+  with pytest.raises(config.ConfigError, match="train.rng_impl='philox'; valid: threefry, rbg"):
+    train.make_trainer(smoke("train.rng_impl=philox"))

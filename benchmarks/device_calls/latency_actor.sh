@@ -1,9 +1,10 @@
 # Batch-1 latency of ejax.serve's actor by how its weights reach the call (pytree argument, one flat buffer,
 # closed over) against the plain jitted sampler: energy and diffusion heads (DDPM-100, DDIM-10), low-dim and
 # image; the same with the attention as cuDNN's fused kernel and as jax.nn's XLA path (model.attention_impl), and
-# with every GEMM a Triton fusion; then the train step at the defaults (dropout 0.1), without dropout, and
-# without dropout on cuDNN attention, and with one noise draw per chunk (1.07 instead of 1.61 TFLOP a step), with
-# its profile by kernel kind. The "pallas" part (first): the transformer stack as Pallas kernels
+# with every GEMM a Triton fusion; then the train step at the defaults (dropout 0.1), with its random numbers
+# from rbg keys (train.rng_impl=rbg: XLA's RngBitGenerator instead of threefry; profiled by kernel kind), with
+# one noise draw per chunk (1.07 instead of 1.61 TFLOP a step), and without dropout (measured 2026-12-23 on
+# an H200 with the defaults: 103.2 against 90.7 steps/s; cuDNN attention did not help, 94.8). The "pallas" part (first): the transformer stack as Pallas kernels
 # (model.attention_impl=pallas, ejax/model/fused_transformer.py; four launches per block, spread over heads
 # and column blocks; the energy head as 9 more, ejax/model/fused_head.py), energy and diffusion heads, with
 # each row's largest difference from flax's z and chunk (max_abs_vs_flax, chunk_max_abs_vs_flax) and a
@@ -70,14 +71,14 @@ python benchmarks/latency.py --exp pusht_image --heads energy --dtypes bfloat16 
 fi
 if want train; then
 DATA=$PUSHT_LOWDIM_ANY
-el train
-python benchmarks/train_throughput.py --exp pusht $DATA --dtypes bfloat16 --calls 30 --profile $R/prof_train \
+el train: defaults, dropout and noise from rbg keys, one noise draw per chunk, no dropout
+python benchmarks/train_throughput.py --exp pusht $DATA --dtypes bfloat16 --calls 30 \
   --out $R/train_throughput.json
-python benchmarks/train_throughput.py --exp pusht $DATA --set model.dropout=0 --dtypes bfloat16 --calls 30 \
-  --out $R/train_throughput_nodropout.json
-python benchmarks/train_throughput.py --exp pusht $DATA --set model.dropout=0 --set model.attention_impl=cudnn \
-  --dtypes bfloat16 --calls 30 --out $R/train_throughput_cudnn.json
+python benchmarks/train_throughput.py --exp pusht $DATA --set train.rng_impl=rbg --dtypes bfloat16 --calls 30 \
+  --profile $R/prof_train_rbg --out $R/train_throughput_rbg.json
 python benchmarks/train_throughput.py --exp pusht $DATA --set model.noise_per_step=False --dtypes bfloat16 \
   --calls 30 --out $R/train_throughput_shared_noise.json
+python benchmarks/train_throughput.py --exp pusht $DATA --set model.dropout=0 --dtypes bfloat16 --calls 30 \
+  --out $R/train_throughput_nodropout.json
 fi
 el done

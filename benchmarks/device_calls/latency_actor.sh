@@ -45,8 +45,9 @@ EJAX_PALLAS_LAYOUT=stack python benchmarks/latency.py --heads energy --dtypes bf
 fi
 if want actor; then
 el latency
-python benchmarks/latency.py --heads energy diffusion --dtypes bfloat16 \
+python benchmarks/latency.py --heads energy mse diffusion --dtypes bfloat16 \
   --variants jit actor actor_const actor_flat --calls 1000 --profile $R/prof --out $R/latency_actor.json
+# every head in one record on this card: the bubble chart's latencies (heads_chart.py --variant actor_const)
 fi
 if want attn; then
 el latency attention impls

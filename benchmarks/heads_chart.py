@@ -140,10 +140,11 @@ def main(argv=None) -> int:
   rows += [r for g in args.groups for r in rows_for_groups(pathlib.Path(g), latency["rows"], args.variant)]
   out = pathlib.Path(args.out)
   out.parent.mkdir(parents=True, exist_ok=True)
-  out.with_suffix(".md").write_text(table(rows, latency, args.variant))
+  text = table(rows, latency, args.variant)
+  out.with_suffix(".md").write_text(text)
   plot(rows, latency, out.with_suffix(".png"), args.variant)
   out.with_suffix(".json").write_text(json.dumps({"rows": rows, "latency_record": args.latency}, indent=2))
-  print(out.with_suffix(".md").read_text())
+  print(text)
   return 0
 
 

@@ -53,6 +53,10 @@ def get_config(variant: str = "default") -> ml_collections.ConfigDict:
   # dropout 0.1 instead of DP-T's 0.01: +0.066 score at 3,000 steps (0.760 -> 0.826), and longer training now
   # pays (0.861 at 10,000 steps; H100, benchmarks/RESULTS.md "More dropout, then longer training")
   cfg.model.dropout = 0.1
+  # the energy score at alpha 0.5 instead of the paper's 1: success 0.285 vs 0.230 at 3,000 steps (2 seeds,
+  # pooled intervals disjoint; score 0.842 vs 0.829), and the 12,000-step run scores 0.888 / best-3 0.896
+  # against alpha 1's 0.870 / 0.861 (H100 and H200, benchmarks/RESULTS.md "alpha 0.5"); alpha 0.25: 0.857
+  cfg.loss.alpha = 0.5
   cfg.train.num_epochs = 600
   cfg.train.steps_per_call = 10
   cfg.eval.enabled = True

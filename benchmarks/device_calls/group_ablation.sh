@@ -8,7 +8,8 @@
 # Every group trains 3,000 steps unless it says otherwise. Groups train in order until the budget (TRAIN_S) is
 # spent, so the most wanted come first:
 # - base: the defaults, the row the others compare with (2026-12-23: 0.842, success 0.285, H100).
-# - hw256: the energy MLP at width 256 (the width notebook's best at 2,000 steps, 0.179 vs 0.161 success).
+# - hw256: the energy MLP at width 256 (the width notebook's best at 2,000 steps, 0.179 vs 0.161 success; 7.53 M
+#   parameters, next to the paper's 7.73 M for PushT, where width 512 has 10.96 M; 41% fewer FLOPs a step).
 # - shared: one noise draw per chunk (model.noise_per_step=False): 12% more train steps/s on an H100; it scored
 #   as per-step noise did under the old recipe (0.676 vs 0.675), not measured since.
 # - dpt: DP-T's flow of information (observations see each other, action t sees every observation and the

@@ -8,12 +8,14 @@ one optimizer step (``flops_per_step``, from the lowered step's cost analysis: m
 forward and backward) and the rate it implies (``achieved_tflops``): set against the card's peak, it says
 whether the step is compute-bound or waits on something else (launches, memory, the data gather).
 ``--profile DIR`` then traces a few more calls with ``jax.profiler`` (``ejax.profiling``): the row gets the
-costliest device ops and the device's busy fraction, and DIR/<dtype>/ keeps the trace.
+costliest device ops, the device's busy fraction and the device time per model scope (``by_scope``: "the
+head's backward pass, 30%"), and DIR/<dtype>/ keeps the trace and the compiled step's HLO text (gzip'd).
 """
 
 from __future__ import annotations
 
 import argparse
+import gzip
 import pathlib
 import sys
 import time
@@ -39,8 +41,9 @@ def measure(cfg, calls: int, profile_dir: pathlib.Path | None = None) -> dict:
   k = train.keys(cfg)
   state = train.init_state(tr, k["init"])
   flops = step_flops(tr, state, k)
-  run = train.make_run_steps(tr)
   t0 = time.perf_counter()
+  # compiled ahead of time so that the profile can name the model part of each kernel from the module's text
+  run = train.make_run_steps(tr).lower(state, tr.train_data, k["data"], k["train"]).compile()
   state, m = jax.block_until_ready(run(state, tr.train_data, k["data"], k["train"]))
   compile_s = time.perf_counter() - t0
   t0 = time.perf_counter()
@@ -55,7 +58,11 @@ def measure(cfg, calls: int, profile_dir: pathlib.Path | None = None) -> dict:
       nonlocal state
       state, _ = jax.block_until_ready(run(state, tr.train_data, k["data"], k["train"]))
     # the 60 costliest kernels (not 15): the step is ~1,400 kernels and the trace itself stays on the device
-    prof = profiling.profile(one_call, 3, profile_dir / cfg.model.compute_dtype, k=60)
+    hlo = run.as_text()
+    prof_dir = profile_dir / cfg.model.compute_dtype
+    prof = profiling.profile(one_call, 3, prof_dir, k=60, hlo_text=hlo)
+    with gzip.open(prof_dir / "train_step.hlo.txt.gz", "wt") as f:  # small, and packed back with the JSON
+      f.write(hlo)
     print(profiling.format_top(prof), flush=True)
   return {"profile": prof, "compute_dtype": cfg.model.compute_dtype, "batch_size": cfg.train.batch_size,
           "steps_per_call": cfg.train.steps_per_call, "steps_per_s": steps / seconds,

@@ -18,6 +18,14 @@ Under a profiler XLA:GPU runs its command buffers (CUDA graphs) as plain kernel 
 ``XLA_FLAGS=--xla_enable_command_buffers_during_profiling=true``, so by default a profile's wall time and
 idle gaps describe launches one by one, not the graphs a timed call runs; compare an unprofiled call with
 ``--xla_gpu_enable_command_buffer=`` (graphs off) to see what the graphs save.
+
+Which part of the model a kernel computes: each device event names its HLO instruction (``args.hlo_op``),
+and the compiled module's text (``jax.jit(f).lower(...).compile().as_text()``) gives every instruction's
+``op_name``, which carries flax's module path and whether it is forward or backward
+(``.../transpose(jvp(PolicyNet))/PolicyNet.encode/backbone/block3/attn/dot_general``). ``by_scope`` sums the
+kernels' time per such scope (``scope_of``: the module path with the block numbers folded, ``bwd`` for the
+gradient, ``[rng]`` for random bits), so a profile says "the head's backward pass, 30%" rather than
+"input_add_transpose_fusion_14, 3.7%".
 """
 
 from __future__ import annotations
@@ -26,6 +34,7 @@ import collections
 import gzip
 import json
 import pathlib
+import re
 import time
 from collections.abc import Callable
 
@@ -109,11 +118,98 @@ def top_ops(path: str | pathlib.Path, k: int = 15) -> tuple[list[dict], dict]:
                 "by_kind": by_kind, "gaps": idle_gaps(chosen)}
 
 
-def profile(fn: Callable[[], object], calls: int, out_dir: str | pathlib.Path, k: int = 15) -> dict:
+# An HLO instruction line: "%name = type opcode(...), ..., calls=%comp, metadata={op_name="..." ...}".
+_INSTR = re.compile(r"^\s*(?:ROOT\s+)?%?([\w.\-]+)\s*=")
+_OP_NAME = re.compile(r'op_name="([^"]*)"')
+_CALLS = re.compile(r"(?:calls|to_apply|body|condition)=%?([\w.\-]+)")
+_COMP = re.compile(r"^(?:ENTRY\s+)?%?([\w.\-]+)\s*\(.*\{\s*$")
+
+
+def hlo_op_names(hlo_text: str) -> dict[str, list[str]]:
+  """Every instruction of an HLO module's text -> the ``op_name``s it computes: its own, and for a fusion
+  (or any instruction that calls computations) those of every instruction inside, recursively."""
+  own, calls, comps, comp = {}, {}, {}, None
+  for line in hlo_text.splitlines():
+    if (m := _COMP.match(line)) and "=" not in line.split("(", 1)[0]:
+      comp = m.group(1)
+      comps[comp] = []
+      continue
+    if (m := _INSTR.match(line)) is None:
+      continue
+    name = m.group(1)
+    if comp is not None:
+      comps[comp].append(name)
+    own[name] = _OP_NAME.findall(line)[:1]
+    calls[name] = _CALLS.findall(line)
+  memo: dict[str, list[str]] = {}
+
+  def names_of(instr: str, seen: frozenset) -> list[str]:
+    if instr in memo:
+      return memo[instr]
+    out = list(own.get(instr, []))
+    for c in calls.get(instr, []):
+      if c not in seen:
+        for inner in comps.get(c, []):
+          out += names_of(inner, seen | {c})
+    memo[instr] = out
+    return out
+
+  return {name: names_of(name, frozenset()) for name in own}
+
+
+# op_name parts that are transformations or control flow, not the model's modules
+_WRAPPERS = ("jit(", "jvp(", "transpose(", "vmap(", "pjit(", "remat(", "checkpoint(", "custom_jvp",
+             "custom_vjp")
+_CONTROL = {"while", "body", "cond", "closed_call", "branch", "scan", "core_call"}
+_RNG = ("threefry", "uniform", "bernoulli", "random", "shuffle", "normal", "rbg", "_split", "fold_in")
+
+
+def scope_of(op_name: str, depth: int = 4) -> str:
+  """The model part an ``op_name`` belongs to: its first ``depth`` module-path parts (transformations,
+  control flow and the primitive itself dropped; trailing block numbers folded to ``*``), then ``bwd`` if it
+  is in a gradient (``transpose(...)``), ``[rng]`` if it draws random bits. "(outside modules)" when no
+  module is named: the optimiser, the loss's own arithmetic, the data indexing."""
+  parts = op_name.split("/")[:-1]
+  rng = any(p.startswith("jit(") and any(r in p for r in _RNG) for p in parts)
+  bwd = any(p.startswith("transpose(") for p in parts)
+  mods = [re.sub(r"\d+$", "*", p) for p in parts if not p.startswith(_WRAPPERS) and p not in _CONTROL]
+  label = "/".join(mods[:depth]) or "(outside modules)"
+  return label + (" [rng]" if rng else "") + (" bwd" if bwd else "")
+
+
+def by_scope(path: str | pathlib.Path, hlo_text: str, depth: int = 4, k: int = 25) -> list[dict]:
+  """The device time of a trace per model scope: each device event's instruction (``args.hlo_op``) is
+  looked up in the compiled module's text and its whole time goes to the scope most of its op_names share
+  (``scope_of``). Rows {scope, total_us, count, share}, the ``k`` largest; events whose instruction is not
+  in the text (another module's, or none named) are summed as "(unattributed)"."""
+  events = json.load(gzip.open(path, "rt"))
+  events = events["traceEvents"] if isinstance(events, dict) else events
+  names = {e["pid"]: e.get("args", {}).get("name", "") for e in events
+           if e.get("ph") == "M" and e.get("name") == "process_name"}
+  complete = [e for e in events if e.get("ph") == "X" and "dur" in e]
+  device = [e for e in complete if "/device:" in names.get(e["pid"], "")]
+  ops = hlo_op_names(hlo_text)
+  chosen = device or [e for e in complete if e.get("args", {}).get("hlo_op") in ops]
+  sums, counts, label_of = collections.Counter(), collections.Counter(), {}
+  for e in chosen:
+    instr = e.get("args", {}).get("hlo_op", "")
+    if instr not in label_of:
+      labels = collections.Counter(scope_of(n, depth) for n in ops.get(instr, []))
+      label_of[instr] = labels.most_common(1)[0][0] if labels else "(unattributed)"
+    sums[label_of[instr]] += float(e["dur"])
+    counts[label_of[instr]] += 1
+  total = sum(sums.values())
+  return [{"scope": sc, "total_us": us, "count": counts[sc], "share": us / total if total else 0.0}
+          for sc, us in sums.most_common(k)]
+
+
+def profile(fn: Callable[[], object], calls: int, out_dir: str | pathlib.Path, k: int = 15,
+            hlo_text: str | None = None) -> dict:
   """Trace ``calls`` calls of ``fn`` (already compiled and warm) and reduce the trace (``top_ops``).
 
   Returns {"top": rows, "timeline", "op_us_per_call", "ops_per_call", "wall_us_per_call", "busy",
-  "by_kind", "idle": ``idle_summary`` of the timeline's gaps, "trace": path};
+  "by_kind", "idle": ``idle_summary`` of the timeline's gaps, "trace": path}, and with ``hlo_text`` (the
+  compiled module of what ``fn`` runs) "by_scope": ``by_scope``'s rows;
   ``busy`` = summed op time / wall time (on the host timeline ops nest, so it can exceed 1 there)."""
   out_dir = pathlib.Path(out_dir)
   out_dir.mkdir(parents=True, exist_ok=True)
@@ -126,10 +222,13 @@ def profile(fn: Callable[[], object], calls: int, out_dir: str | pathlib.Path, k
   rows, totals = top_ops(path, k)
   wall_us = wall * 1e6 / calls
   op_us = totals["total_us"] / calls
-  return {"top": rows, "timeline": totals["timeline"], "op_us_per_call": op_us,
-          "ops_per_call": totals["count"] / calls, "wall_us_per_call": wall_us, "by_kind": totals["by_kind"],
-          "busy": op_us / wall_us if wall_us else 0.0, "idle": idle_summary(totals["gaps"], calls),
-          "trace": str(path)}
+  out = {"top": rows, "timeline": totals["timeline"], "op_us_per_call": op_us,
+         "ops_per_call": totals["count"] / calls, "wall_us_per_call": wall_us, "by_kind": totals["by_kind"],
+         "busy": op_us / wall_us if wall_us else 0.0, "idle": idle_summary(totals["gaps"], calls),
+         "trace": str(path)}
+  if hlo_text is not None:
+    out["by_scope"] = by_scope(path, hlo_text)
+  return out
 
 
 def format_top(prof: dict, n: int = 10) -> str:
@@ -143,4 +242,9 @@ def format_top(prof: dict, n: int = 10) -> str:
                  f"{idle['long_per_call']:.1f} longer summing {idle['long_us_per_call']:.0f} us")
   for r in prof["top"][:n]:
     lines.append(f"  {100 * r['share']:5.1f}%  {r['total_us']:10.0f} us  x{r['count']:<5d} {r['name'][:90]}")
+  if scopes := prof.get("by_scope"):
+    lines.append("  by model scope:")
+    for r in scopes[:2 * n]:
+      lines.append(f"  {100 * r['share']:5.1f}%  {r['total_us']:10.0f} us  x{r['count']:<5d} "
+                   f"{r['scope'][:90]}")
   return "\n".join(lines)

@@ -1,6 +1,7 @@
 """Every GPU benchmark script runs on the CPU at tiny sizes and writes its JSON record (figures, card,
 commit, command). Correctness only: CPU timings say nothing about the GPU's."""
 
+import gzip
 import json
 import pathlib
 
@@ -68,6 +69,12 @@ def test_train_throughput(tmp_path, pusht_zarr):
                                           "--profile", str(tmp_path / "prof")]) == 0
   (row,) = record(out)["rows"]
   assert row["profile"]["top"] and (tmp_path / "prof" / "float32" / "plugins" / "profile").is_dir()
+  # the device time by model scope, from the compiled step's text (kept beside the trace)
+  scopes = {r["scope"] for r in row["profile"]["by_scope"]}
+  assert {"PolicyNet.decode/action_head/block* bwd", "PolicyNet.encode/backbone/block*/attn"} <= scopes
+  assert "PolicyNet.encode/backbone/block*/Dropout_* [rng]" in scopes  # smoke keeps pusht's dropout
+  with gzip.open(tmp_path / "prof" / "float32" / "train_step.hlo.txt.gz", "rt") as f:
+    assert f.read().startswith("HloModule")
   assert row["batch_size"] == 32 and row["steps_per_s"] > 0 and row["samples_per_s"] == pytest.approx(
       row["steps_per_s"] * 32)
   # forward + backward touch every dense weight at least 3 times per sample, 2 FLOPs each (multiply, add)

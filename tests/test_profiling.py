@@ -66,3 +66,96 @@ def test_kernel_kinds_from_xla_gpu_names():
            "loop_multiply_fusion_11": "elementwise", "wrapped_convert_5": "convert",
            "rng_bit_generator": "other"}
   assert {n: profiling.kind_of(n) for n in names} == names
+
+
+HLO = """HloModule jit_step, entry_computation_layout={(f32[8,4]{1,0})->f32[8,4]{1,0}}
+
+%region_0.1 (a: f32[], b: f32[]) -> f32[] {
+  %a = f32[] parameter(0)
+  %b = f32[] parameter(1)
+  ROOT %add.2 = f32[] add(%a, %b), metadata={op_name="jit(step)/jvp(Net)/Net.encode/ln/reduce_sum"}
+}
+
+%fused_computation.3 (param_0: f32[8,4]) -> f32[8,4] {
+  %param_0 = f32[8,4]{1,0} parameter(0)
+  %tanh.1 = f32[8,4]{1,0} tanh(%param_0), metadata={op_name="jit(step)/jvp(Net)/Net.encode/block3/mlp/tanh"}
+  ROOT %mul.4 = f32[8,4]{1,0} multiply(%tanh.1, %tanh.1), metadata={op_name="jit(step)/transpose(jvp(Net))/Net.encode/block3/mlp/mul"}
+}
+
+%fused_computation.5 (param_0.1: f32[8,4]) -> f32[8,4] {
+  %param_0.1 = f32[8,4]{1,0} parameter(0)
+  %c = f32[] constant(0)
+  %r = f32[8]{0} reduce(%param_0.1, %c), dimensions={1}, to_apply=%region_0.1
+  ROOT %s.6 = f32[8,4]{1,0} sine(%param_0.1), metadata={op_name="jit(step)/while/body/closed_call/jvp(Net)/Net.encode/block12/mlp/sin"}
+}
+
+ENTRY %main.9 (x: f32[8,4]) -> f32[8,4] {
+  %x = f32[8,4]{1,0} parameter(0)
+  %loop_fusion.3 = f32[8,4]{1,0} fusion(%x), kind=kLoop, calls=%fused_computation.3
+  %input_fusion.5 = f32[8,4]{1,0} fusion(%loop_fusion.3), kind=kInput, calls=%fused_computation.5, metadata={op_name="jit(step)/jvp(Net)/Net.encode/block12/mlp/sin"}
+  %rng.7 = u32[8]{0} rng-bit-generator(%x), metadata={op_name="jit(step)/jvp(Net)/Net.encode/block0/Dropout_0/jit(_bernoulli)/jit(_uniform)/shift_right_logical"}
+  ROOT %copy.8 = f32[8,4]{1,0} copy(%input_fusion.5)
+}
+"""  # noqa: E501 (HLO as XLA prints it)
+
+
+def test_hlo_op_names_follow_fusions_into_their_computations():
+  ops = profiling.hlo_op_names(HLO)
+  assert ops["loop_fusion.3"] == ["jit(step)/jvp(Net)/Net.encode/block3/mlp/tanh",
+                                  "jit(step)/transpose(jvp(Net))/Net.encode/block3/mlp/mul"]
+  # its own op_name first, then the fused computation's in order, the reduction's region included
+  assert ops["input_fusion.5"] == ["jit(step)/jvp(Net)/Net.encode/block12/mlp/sin",
+                                   "jit(step)/jvp(Net)/Net.encode/ln/reduce_sum",
+                                   "jit(step)/while/body/closed_call/jvp(Net)/Net.encode/block12/mlp/sin"]
+  assert ops["copy.8"] == [] and ops["x"] == []
+
+
+def test_scope_of_keeps_the_module_path_and_marks_gradients_and_random_bits():
+  assert profiling.scope_of("jit(run)/while/body/closed_call/jvp(PolicyNet)/PolicyNet.encode/backbone/"
+                            "block3/attn/dot_general") == "PolicyNet.encode/backbone/block*/attn"
+  assert profiling.scope_of("jit(run)/while/body/closed_call/transpose(jvp(PolicyNet))/PolicyNet.decode/"
+                            "action_head/block0/fc2/dot_general", depth=3) == (
+                                "PolicyNet.decode/action_head/block* bwd")
+  assert profiling.scope_of("jit(step)/jvp(Net)/Net.encode/block0/Dropout_0/jit(_bernoulli)/jit(_uniform)/"
+                            "shift_right_logical") == "Net.encode/block*/Dropout_* [rng]"
+  assert profiling.scope_of("jit(run)/while/body/closed_call/mul") == "(outside modules)"
+
+
+def test_by_scope_sums_each_kernel_into_the_scope_most_of_its_ops_share(tmp_path):
+  ev = lambda op, ts, dur: {"ph": "X", "pid": 2, "name": op.replace(".", "_"), "ts": ts, "dur": dur,  # noqa: E731
+                            "args": {"hlo_op": op}}
+  events = [{"ph": "M", "name": "process_name", "pid": 2, "args": {"name": "/device:GPU:0"}},
+            ev("loop_fusion.3", 0, 30), ev("input_fusion.5", 40, 50), ev("input_fusion.5", 100, 50),
+            ev("rng.7", 160, 9), ev("copy.8", 170, 5),
+            {"ph": "X", "pid": 2, "name": "memcpy", "ts": 180, "dur": 5}]  # no instruction named
+  path = tmp_path / "t.trace.json.gz"
+  with gzip.open(path, "wt") as f:
+    json.dump({"traceEvents": events}, f)
+  rows = profiling.by_scope(path, HLO)
+  # loop_fusion.3: one forward and one backward op tie, and the first counted (forward) wins
+  assert [(r["scope"], r["total_us"], r["count"]) for r in rows] == [
+      ("Net.encode/block*/mlp", 130.0, 3), ("(unattributed)", 10.0, 2),  # copy.8 has no op_name, memcpy no op
+      ("Net.encode/block*/Dropout_* [rng]", 9.0, 1)]
+  assert sum(r["share"] for r in rows) == pytest.approx(1.0)
+
+
+def test_profile_names_the_modules_of_a_real_flax_step(tmp_path):
+  import flax.linen as nn
+
+  class Net(nn.Module):
+    @nn.compact
+    def __call__(self, x):
+      return nn.Dense(4, name="head")(jnp.tanh(nn.Dense(256, name="enc")(x)))
+
+  net = Net()
+  x = jnp.ones((512, 256))
+  params = net.init(jax.random.key(0), x)
+  step = jax.jit(jax.grad(lambda p, x: (net.apply(p, x) ** 2).sum())).lower(params, x).compile()
+  step(params, x)
+  prof = profiling.profile(lambda: jax.block_until_ready(step(params, x)), 2, tmp_path / "prof",
+                           hlo_text=step.as_text())
+  scopes = {r["scope"] for r in prof["by_scope"]}
+  # flax names a module's scope by its path from the applied module (whose __call__ adds none)
+  assert {"enc", "enc bwd", "head bwd"} <= scopes, scopes
+  assert sum(r["share"] for r in prof["by_scope"]) == pytest.approx(1.0)
+  assert "by model scope:" in profiling.format_top(prof)

@@ -9,7 +9,8 @@ parameter count. Random weights: latency does not depend on their values. The di
 with both samplers, DDPM-100 (Diffusion Policy's PushT setting) and DDIM-10, one row each (``sampler``);
 the one-pass heads' rows say ``one-pass``. ``--profile DIR`` traces 20 more calls per row with
 ``jax.profiler`` (``ejax.profiling``): the costliest device ops, how many run per call, and the device's
-busy fraction (at batch 1 a low one means the call waits on launches, not on arithmetic).
+busy fraction (at batch 1 a low one means the call waits on launches, not on arithmetic), and the device
+time per model scope (``profiling.by_scope``: backbone blocks, head, sampling).
 """
 
 from __future__ import annotations
@@ -81,12 +82,13 @@ def measure(cfg, calls: int, variants=("jit",), profile_dir: pathlib.Path | None
     impl_info["pallas_tuning"] = fused_transformer.tuning()
   rows = []
   for variant in variants:
-    fn, args_list = _call(variant, cfg, pol, params, net_obs, env_obs, calls)
+    fn, args_list, hlo = _call(variant, cfg, pol, params, net_obs, env_obs, calls)
     times = timed(fn, args_list)
     prof = None
     if profile_dir is not None:
       name = f"{cfg.model.head}-{sampler}-{cfg.model.compute_dtype}-{variant}-{impl}"
-      prof = profiling.profile(functools.partial(_call_once, fn, args_list[0]), 20, profile_dir / name, k=60)
+      prof = profiling.profile(functools.partial(_call_once, fn, args_list[0]), 20, profile_dir / name, k=60,
+                               hlo_text=hlo())
       print(profiling.format_top(prof), flush=True)
     rows.append({"profile": prof, "head": cfg.model.head, "sampler": sampler, "variant": variant,
                  "attention_impl": impl, "compute_dtype": cfg.model.compute_dtype,
@@ -126,20 +128,24 @@ def _call_once(fn, args):
 
 
 def _call(variant: str, cfg, pol, params, net_obs, env_obs, calls: int):
-  """(fn, per-call argument tuples) of one ``measure`` variant."""
+  """(fn, per-call argument tuples, hlo) of one ``measure`` variant; ``hlo()`` is the compiled call's HLO
+  text for ``profiling.by_scope`` (the trace cache hands back the jaxpr: the actor is not traced twice)."""
   if variant == "jit":
     sample = jax.jit(policy_net.make_sampler(pol.net, cfg.model.noise_dist), static_argnums=3)
     keys = list(jax.random.split(jax.random.key(2), calls))
-    return (lambda k: sample(params, net_obs, k, 1)), [(k,) for k in keys]
+    return ((lambda k: sample(params, net_obs, k, 1)), [(k,) for k in keys],
+            lambda: sample.lower(params, net_obs, keys[0], 1).compile().as_text())
   mode = {"actor_flat": "flat", "actor_const": "const"}.get(variant, "args")
-  state = {"actor": serve.compile_actor(pol, params, jax.random.key(2), env_obs, weights=mode)}
+  actor = serve.compile_actor(pol, params, jax.random.key(2), env_obs, weights=mode)
+  state = {"actor": actor}
   host = variant == "host"
 
   def fn(o):
     chunk, state["actor"] = state["actor"].act(o)
     return np.asarray(chunk) if host else chunk
 
-  return fn, [(jax.tree.map(np.asarray, env_obs) if host else env_obs,)] * calls
+  return (fn, [(jax.tree.map(np.asarray, env_obs) if host else env_obs,)] * calls,
+          lambda: actor.fn.lower(*actor.weights, env_obs, actor.key).compile().as_text())
 
 
 def floor(calls: int) -> dict:

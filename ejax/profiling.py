@@ -172,7 +172,10 @@ def scope_of(op_name: str, depth: int = 4) -> str:
   parts = op_name.split("/")[:-1]
   rng = any(p.startswith("jit(") and any(r in p for r in _RNG) for p in parts)
   bwd = any(p.startswith("transpose(") for p in parts)
-  mods = [re.sub(r"\d+$", "*", p) for p in parts if not p.startswith(_WRAPPERS) and p not in _CONTROL]
+  mods = [p for p in parts if not p.startswith(_WRAPPERS) and p not in _CONTROL]
+  # "PolicyNet/PolicyNet.encode" (a method applied on the module) says the module once
+  mods = [re.sub(r"\d+$", "*", p) for i, p in enumerate(mods)
+          if not (i + 1 < len(mods) and mods[i + 1].startswith(p + "."))]
   label = "/".join(mods[:depth]) or "(outside modules)"
   return label + (" [rng]" if rng else "") + (" bwd" if bwd else "")
 

@@ -38,8 +38,20 @@ def test_latency_actor_variants(tmp_path):
                                  "--out", str(out)]) == 0
   rows = record(out)["rows"][1:]
   assert [r["variant"] for r in rows] == ["actor", "actor_flat", "actor_const", "host"]
+  assert all(r["profile"] is None for r in rows)
   assert all(r["compute_dtype"] == "bfloat16" and r["median_ms"] > 0 for r in rows)
   assert all(r["attention_impl"] == "flax" for r in rows)
+
+
+def test_latency_profile_names_the_model_scopes(tmp_path):
+  out = tmp_path / "latency.json"
+  assert script("latency").main(["--exp", "pusht:smoke", "--heads", "energy", "--dtypes", "float32",
+                                 "--variants", "jit", "actor_const", "--calls", "3", "--out", str(out),
+                                 "--profile", str(tmp_path / "prof")]) == 0
+  for row in record(out)["rows"][1:]:
+    scopes = [r["scope"] for r in row["profile"]["by_scope"]]
+    assert any(s.startswith("PolicyNet.encode/backbone/block*") for s in scopes), scopes
+    assert any("action_head" in s for s in scopes) and not any(s.endswith(" bwd") for s in scopes)
 
 
 def test_latency_attention_impl_is_recorded(tmp_path):

@@ -119,6 +119,8 @@ def test_scope_of_keeps_the_module_path_and_marks_gradients_and_random_bits():
   assert profiling.scope_of("jit(step)/jvp(Net)/Net.encode/block0/Dropout_0/jit(_bernoulli)/jit(_uniform)/"
                             "shift_right_logical") == "Net.encode/block*/Dropout_* [rng]"
   assert profiling.scope_of("jit(run)/while/body/closed_call/mul") == "(outside modules)"
+  assert profiling.scope_of("jit(call)/PolicyNet/PolicyNet.decode/action_head/input/dot_general") == (
+      "PolicyNet.decode/action_head/input")
 
 
 def test_by_scope_sums_each_kernel_into_the_scope_most_of_its_ops_share(tmp_path):

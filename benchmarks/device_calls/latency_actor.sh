@@ -1,10 +1,11 @@
 # Batch-1 latency of ejax.serve's actor by how its weights reach the call (pytree argument, one flat buffer,
 # closed over) against the plain jitted sampler: energy and diffusion heads (DDPM-100, DDIM-10), low-dim and
 # image; the same with the attention as cuDNN's fused kernel and as jax.nn's XLA path (model.attention_impl), and
-# with every GEMM a Triton fusion; then the train step at the defaults (dropout 0.1), with its random numbers
-# from rbg keys (train.rng_impl=rbg: XLA's RngBitGenerator instead of threefry; profiled by kernel kind), with
-# one noise draw per chunk (1.07 instead of 1.61 TFLOP a step), and without dropout (measured 2026-12-23 on
-# an H200 with the defaults: 103.2 against 90.7 steps/s; cuDNN attention did not help, 94.8). The "pallas" part (first): the transformer stack as Pallas kernels
+# with every GEMM a Triton fusion; then the train step at the defaults and with the energy MLP at width 256
+# (0.944 instead of 1.611 TFLOP a step, the paper's PushT parameter count), both profiled by kernel and by
+# model scope (ejax.profiling.by_scope), and width 256 with one noise draw per chunk (0.808 TFLOP). Measured
+# 2026-12-23 on an H100 (RESULTS.md "Training throughput on an H100"): defaults 78.2 steps/s, rbg keys 79.1,
+# one noise draw per chunk 87.9, no dropout 83.9. The "pallas" part (first): the transformer stack as Pallas kernels
 # (model.attention_impl=pallas, ejax/model/fused_transformer.py; four launches per block, spread over heads
 # and column blocks; the energy head as 9 more, ejax/model/fused_head.py), energy and diffusion heads, with
 # each row's largest difference from flax's z and chunk (max_abs_vs_flax, chunk_max_abs_vs_flax) and a
@@ -72,14 +73,12 @@ python benchmarks/latency.py --exp pusht_image --heads energy --dtypes bfloat16 
 fi
 if want train; then
 DATA=$PUSHT_LOWDIM_ANY
-el train: defaults, dropout and noise from rbg keys, one noise draw per chunk, no dropout
+el "train: defaults and the energy MLP at width 256, both profiled by model scope; width 256 with one noise draw per chunk"
 python benchmarks/train_throughput.py --exp pusht $DATA --dtypes bfloat16 --calls 30 \
-  --out $R/train_throughput.json
-python benchmarks/train_throughput.py --exp pusht $DATA --set train.rng_impl=rbg --dtypes bfloat16 --calls 30 \
-  --profile $R/prof_train_rbg --out $R/train_throughput_rbg.json
-python benchmarks/train_throughput.py --exp pusht $DATA --set model.noise_per_step=False --dtypes bfloat16 \
-  --calls 30 --out $R/train_throughput_shared_noise.json
-python benchmarks/train_throughput.py --exp pusht $DATA --set model.dropout=0 --dtypes bfloat16 --calls 30 \
-  --out $R/train_throughput_nodropout.json
+  --profile $R/prof_train --out $R/train_throughput.json
+python benchmarks/train_throughput.py --exp pusht $DATA --set model.head_width=256 --dtypes bfloat16 --calls 30 \
+  --profile $R/prof_train_hw256 --out $R/train_throughput_hw256.json
+python benchmarks/train_throughput.py --exp pusht $DATA --set model.head_width=256 --set model.noise_per_step=False \
+  --dtypes bfloat16 --calls 30 --out $R/train_throughput_hw256_shared_noise.json
 fi
 el done

@@ -47,6 +47,8 @@ def base_config() -> ml_collections.ConfigDict:
   cfg.model.diffusion_steps = 100     # diffusion head: DDPM training timesteps (DP's PushT configs)
   cfg.model.inference = "ddim"        # diffusion head sampler: ddim | ddpm
   cfg.model.inference_steps = 10      # diffusion head: denoising steps at inference (ddpm: 100 as DP)
+  cfg.model.diffusion_denoiser = "head"  # diffusion: "head" on z (the transformer once per chunk) or
+                                         # "backbone" (DP-T: the transformer is the denoiser, K passes)
   cfg.model.inference_samples = 1     # chunks drawn per re-plan; > 1 runs their medoid (ejax/policy.py)
   cfg.model.noise_scale = 1.0         # energy head at inference: its noise times this (training draws at 1);
                                       # ejax.evaluate --noise-scale sweeps it, then set it here

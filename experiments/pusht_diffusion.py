@@ -12,6 +12,10 @@ prediction, clip_sample) and sampled with DDIM-10 by default, DDPM-100 (DP's Pus
 The sampler holds no parameters, so one trained checkpoint serves both: rebuild the policy's net with
 ``pol.net.clone(inference="ddpm", inference_steps=100)``.
 
+``--set model.diffusion_denoiser=backbone`` is Diffusion Policy's own transformer recipe instead: no head,
+the noisy chunk and the timestep enter the action tokens and the whole transformer predicts the noise, so
+sampling runs the transformer at every denoising step (the comparison the paper's speed-ups are against).
+
 Result: recorded in benchmarks/RESULTS.md once measured on the GPU (issue 6).
 """
 

@@ -31,6 +31,16 @@ def test_latency_rows_per_head_and_sampler(tmp_path):
   assert rows[0]["chunk"] == [16, 2] and rows[0]["executable_actions"] == 8
 
 
+def test_latency_of_the_backbone_denoiser_names_it(tmp_path):
+  out = tmp_path / "latency.json"
+  assert script("latency").main(["--exp", "pusht:smoke", "--heads", "diffusion", "--dtypes", "float32",
+                                 "--set", "model.diffusion_denoiser=backbone", "--calls", "3",
+                                 "--out", str(out)]) == 0
+  rows = record(out)["rows"][1:]
+  assert [r["sampler"] for r in rows] == ["ddpm-100-backbone", "ddim-10-backbone"]
+  assert all(r["median_ms"] > 0 for r in rows)
+
+
 def test_latency_actor_variants(tmp_path):
   out = tmp_path / "latency.json"
   assert script("latency").main(["--exp", "pusht:smoke", "--heads", "energy", "--dtypes", "bfloat16",

@@ -104,8 +104,9 @@ def test_samplers_with_the_exact_denoiser_of_a_gaussian(ddim, num_steps):
     np.testing.assert_allclose(std, s, rtol=0.15)
 
 
-def test_sampling_shapes_and_clip_for_both_samplers():
-  net = tiny_net()
+@pytest.mark.parametrize("denoiser", policy_net.DENOISERS)
+def test_sampling_shapes_and_clip_for_both_samplers(denoiser):
+  net = tiny_net(diffusion_denoiser=denoiser)
   params = init(net, obs_dim=4, jitter=0.3)  # loud enough that x0 predictions leave [-1, 1]
   obs = jax.random.normal(jax.random.key(1), (5, 2, 4))
   for inference, steps in (("ddim", 10), ("ddpm", 100)):
@@ -156,8 +157,33 @@ def test_transformer_runs_once_outside_the_denoising_loop(inference, steps):
   assert (outside, inside) == (2 * net.depth, 0)  # two einsums per layer, once; none in the loop
 
 
-def test_ddpm_loss_is_finite_and_falls():
-  cfg = smoke("train.num_steps=100", "train.steps_per_call=10", "optim.lr=3e-3", "train.batch_size=128")
+def test_backbone_denoiser_runs_the_transformer_in_every_denoising_step():
+  """DP-T's denoiser: no head parameters, the transformer only inside the sampler's loop, and eps = 0 at
+  init (zero-initialised output), depending on x_t and t once the weights move."""
+  net = tiny_net(diffusion_denoiser="backbone")
+  params = policy_net.init_params(net, jax.random.key(0), obs_dim=4)
+  assert "action_head" not in params and {"noisy_in", "time_mlp_0", "eps_out"} <= set(params)
+  sample = policy_net.make_sampler(net, "normal")
+  jaxpr = jax.make_jaxpr(lambda p, o, k: sample(p, o, k, 8))(params, jnp.ones((3, 2, 4)), jax.random.key(0))
+  assert tuple(_attention_dots(jaxpr.jaxpr)) == (0, 2 * net.depth)
+  obs, x = jnp.ones((3, 2, 4)), jax.random.normal(jax.random.key(1), (2, 3, 16, 2))
+  eps = net.apply({"params": params}, obs, x, timestep=5)
+  assert eps.shape == x.shape and float(jnp.abs(eps).max()) == 0.0
+  moved = init(net, obs_dim=4, jitter=0.3)
+  eps_t5 = net.apply({"params": moved}, obs, x, timestep=5)
+  assert float(jnp.abs(eps_t5 - net.apply({"params": moved}, obs, x, timestep=50)).max()) > 1e-3
+  assert float(jnp.abs(eps_t5 - net.apply({"params": moved}, obs, 0.5 * x, timestep=5)).max()) > 1e-3
+  # each chunk is denoised on its own: chunk (s, b) alone gives the same eps
+  alone = net.apply({"params": moved}, obs[1:2], x[1:, 1:2], timestep=5)
+  np.testing.assert_allclose(alone[0, 0], eps_t5[1, 1], atol=1e-5)
+  with pytest.raises(ValueError, match="unknown diffusion_denoiser"):
+    policy_net.init_params(tiny_net(diffusion_denoiser="unet"), jax.random.key(0), obs_dim=4)
+
+
+@pytest.mark.parametrize("denoiser", policy_net.DENOISERS)
+def test_ddpm_loss_is_finite_and_falls(denoiser):
+  cfg = smoke("train.num_steps=100", "train.steps_per_call=10", "optim.lr=3e-3", "train.batch_size=128",
+              f"model.diffusion_denoiser={denoiser}")
   tr = train.make_trainer(cfg)
   k = train.keys(cfg)
   state = train.init_state(tr, k["init"])

@@ -49,6 +49,9 @@ el latency
 python benchmarks/latency.py --heads energy mse diffusion --dtypes bfloat16 \
   --variants jit actor actor_const actor_flat --calls 1000 --profile $R/prof --out $R/latency_actor.json
 # every head in one record on this card: the bubble chart's latencies (heads_chart.py --variant actor_const)
+# DP-T's diffusion (the transformer at every denoising step): the paper's comparison, DDPM-100 and DDIM-10
+python benchmarks/latency.py --heads diffusion --dtypes bfloat16 --set model.diffusion_denoiser=backbone \
+  --variants actor_const --calls 300 --out $R/latency_backbone_diffusion.json
 fi
 if want attn; then
 el latency attention impls

@@ -12,6 +12,10 @@ to ``image_crop`` (``crop_images``: random for training, centre for evaluation).
 Heads: ``energy`` (the paper), ``mse`` (deterministic regression) and ``diffusion`` (the Diffusion
 Policy baseline: a per-step epsilon denoiser on z_t, K denoising steps of the head after one transformer
 pass; ``ejax.model.diffusion_head``). ``sample`` draws chunks from any of them.
+
+``diffusion_denoiser="backbone"`` is Diffusion Policy's own way (DP-T): no head; the noisy chunk x_t and
+the timestep's embedding enter the action tokens, the whole transformer is the denoiser and a zero-initialised
+Dense reads epsilon off z_t, so each of the K denoising steps runs the transformer again.
 """
 
 from __future__ import annotations
@@ -28,6 +32,7 @@ import ml_collections
 from ejax.model import diffusion_head, encoders, energy_head, resnet, transformer
 
 HEADS = ("energy", "mse", "diffusion")
+DENOISERS = ("head", "backbone")  # diffusion: a denoiser head on z, or the transformer itself (DP-T)
 
 
 class PolicyNet(nn.Module):
@@ -53,6 +58,7 @@ class PolicyNet(nn.Module):
   diffusion_steps: int = 100   # T, DDPM training timesteps (diffusion head)
   inference: str = "ddim"      # ddim | ddpm (diffusion head sampler)
   inference_steps: int = 10    # K denoising steps at inference (diffusion head)
+  diffusion_denoiser: str = "head"  # DENOISERS: the head on z (transformer once) or the transformer (K times)
   image_crop: tuple[int, ...] = ()  # (h, w): an image policy on frames cropped to this size; (): low-dim
   image_features: int = 64     # ResNet output features per frame
   image_keypoints: int = 32    # spatial-softmax keypoints
@@ -63,6 +69,8 @@ class PolicyNet(nn.Module):
       raise ValueError(f"unknown head {self.head!r}; valid: {HEADS}")
     if self.head == "diffusion" and self.inference not in diffusion_head.INFERENCE:
       raise ValueError(f"unknown diffusion inference {self.inference!r}; valid: {diffusion_head.INFERENCE}")
+    if self.diffusion_denoiser not in DENOISERS:
+      raise ValueError(f"unknown diffusion_denoiser {self.diffusion_denoiser!r}; valid: {DENOISERS}")
     if self.image_crop:
       self.encoder = encoders.ImageEncoder(self.width, self.image_features, self.image_keypoints,
                                            self.image_stages, self.dtype)
@@ -78,6 +86,11 @@ class PolicyNet(nn.Module):
       self.action_head = energy_head.EnergyHead(
           self.action_dim, self.head_depth, self.head_width, self.conditioning, self.dtype,
           impl="pallas" if self.attention_impl == "pallas" else "flax")
+    elif self.head == "diffusion" and self.diffusion_denoiser == "backbone":
+      self.noisy_in = nn.Dense(self.width, use_bias=False, dtype=self.dtype)
+      self.time_mlp = [nn.Dense(self.width, dtype=self.dtype), nn.Dense(self.width, dtype=self.dtype)]
+      # zero-initialised as the head's output: the untrained denoiser predicts eps = 0; float32 noise
+      self.eps_out = nn.Dense(self.action_dim, kernel_init=nn.initializers.zeros, dtype=jnp.float32)
     elif self.head == "diffusion":
       self.action_head = diffusion_head.DiffusionHead(self.action_dim, self.head_depth, self.head_width,
                                                       self.dtype)
@@ -85,8 +98,9 @@ class PolicyNet(nn.Module):
       self.action_head = energy_head.RegressionHead(self.action_dim, self.head_depth, self.head_width,
                                                     self.dtype)
 
-  def encode(self, obs_BxTxO, deterministic: bool = True):
-    """Observation history (array, or image dict) -> z (B, H, D), one vector per action token."""
+  def encode(self, obs_BxTxO, deterministic: bool = True, act_in_BxHxD=None):
+    """Observation history (array, or image dict) -> z (B, H, D), one vector per action token;
+    ``act_in_BxHxD`` is added to the action tokens (the backbone denoiser's noisy chunk and timestep)."""
     lowdim_BxTxO = obs_BxTxO["lowdim"] if isinstance(obs_BxTxO, dict) else obs_BxTxO
     chex.assert_rank(lowdim_BxTxO, 3)
     chex.assert_axis_dimension(lowdim_BxTxO, 1, self.obs_horizon)
@@ -98,6 +112,8 @@ class PolicyNet(nn.Module):
     batch = lowdim_BxTxO.shape[0]
     obs_tok_BxTxD = self.encoder(obs_BxTxO)
     act_tok_BxHxD = jnp.broadcast_to(self.action_tokens, (batch, self.horizon, self.width))
+    if act_in_BxHxD is not None:
+      act_tok_BxHxD = act_tok_BxHxD + act_in_BxHxD
     x_BxLxD = jnp.concatenate([obs_tok_BxTxD, act_tok_BxHxD], axis=1) + self.pos_emb
     x_BxLxD = self.backbone(x_BxLxD, self.mask, deterministic)
     return x_BxLxD[:, self.obs_horizon:]
@@ -125,7 +141,23 @@ class PolicyNet(nn.Module):
     return self.action_head.denoise(ctx, x_noisy, timestep)
 
   def __call__(self, obs_BxTxO, noise_SxBxHxN, deterministic: bool = True, timestep=None):
+    if self.head == "diffusion" and self.diffusion_denoiser == "backbone":
+      return self.denoise_backbone(obs_BxTxO, noise_SxBxHxN, timestep, deterministic)
     return self.decode(self.encode(obs_BxTxO, deterministic), noise_SxBxHxN, timestep)
+
+  def denoise_backbone(self, obs_BxTxO, x_SxBxHxA, timestep, deterministic: bool = True):
+    """DP-T's denoiser: the noisy chunks x_t (S, B, H, A) at ``timestep`` (broadcastable to (S, B, H), one
+    value per chunk) -> predicted noise (S, B, H, A), one transformer pass over the S x B chunks."""
+    if timestep is None:
+      raise ValueError("the diffusion denoiser needs a timestep")
+    s, b = x_SxBxHxA.shape[:2]
+    t_SB = jnp.broadcast_to(jnp.asarray(timestep), x_SxBxHxA.shape[:3])[..., 0].reshape(s * b)
+    t_emb = self.time_mlp[1](nn.silu(self.time_mlp[0](diffusion_head.timestep_embedding(t_SB, self.width))))
+    x_in = self.noisy_in(x_SxBxHxA.reshape((s * b,) + x_SxBxHxA.shape[2:]).astype(self.dtype))
+    obs = jax.tree.map(lambda o: jnp.broadcast_to(o[None], (s,) + o.shape).reshape((s * b,) + o.shape[1:]),
+                       obs_BxTxO)
+    z = self.encode(obs, deterministic, x_in + t_emb[:, None].astype(x_in.dtype))
+    return self.eps_out(z).reshape(x_SxBxHxA.shape)
 
 
 def build(model_cfg: ml_collections.ConfigDict, action_dim: int, obs_horizon: int, horizon: int) -> PolicyNet:
@@ -141,6 +173,7 @@ def build(model_cfg: ml_collections.ConfigDict, action_dim: int, obs_horizon: in
       # .get: checkpoints written before the diffusion head have no such fields
       diffusion_steps=model_cfg.get("diffusion_steps", 100), inference=model_cfg.get("inference", "ddim"),
       inference_steps=model_cfg.get("inference_steps", 10),
+      diffusion_denoiser=model_cfg.get("diffusion_denoiser", "head"),
       image_crop=tuple(model_cfg.get("image_crop", ())),
       image_features=model_cfg.get("image_features", 64),
       image_keypoints=model_cfg.get("image_keypoints", 32),
@@ -207,29 +240,36 @@ def diffusion_loss(net: PolicyNet, params, obs_BxTxO, act_BxHxA, key: jax.Array,
 
 def sample(net: PolicyNet, params, obs_BxTxO, key: jax.Array, num_samples: int, noise_dist: str,
            noise_scale: float = 1.0) -> jax.Array:
-  """(num_samples, B, H, A) normalised action chunks from any head; the transformer runs once.
+  """(num_samples, B, H, A) normalised action chunks from any head; the transformer runs once (but for the
+  backbone denoiser).
 
   Energy / MSE: one head pass over all samples (``noise_scale`` scales the energy noise). Diffusion:
   the encoder and the denoiser's z projections run once, then ``inference_steps`` denoiser passes in
-  one ``lax.scan`` (``noise_scale`` is not used: the sampler's noise is the schedule's)."""
+  one ``lax.scan`` (``noise_scale`` is not used: the sampler's noise is the schedule's); with
+  ``diffusion_denoiser="backbone"`` each of those passes is the whole transformer (DP-T)."""
   if net.head != "diffusion":
     noise = draw_noise(net, key, num_samples, batch_size(obs_BxTxO), noise_dist)
     return net.apply({"params": params}, obs_BxTxO, noise_scale * noise)
   variables = {"params": params}
+  shape = (num_samples, batch_size(obs_BxTxO), net.horizon, net.action_dim)
+  if net.diffusion_denoiser == "backbone":
+    def eps_backbone(x_SxBxHxA, t):
+      return net.apply(variables, obs_BxTxO, x_SxBxHxA, t, method=PolicyNet.denoise_backbone)
+    return diffusion_head.sample(eps_backbone, schedule(net), key, shape, net.inference, net.inference_steps)
   z_BxHxD = net.apply(variables, obs_BxTxO, method=PolicyNet.encode)
   ctx = net.apply(variables, z_BxHxD[None], method=PolicyNet.denoise_context)
 
   def eps_fn(x_SxBxHxA, t):
     return net.apply(variables, ctx, x_SxBxHxA, t, method=PolicyNet.denoise)
 
-  shape = (num_samples, batch_size(obs_BxTxO), net.horizon, net.action_dim)
   return diffusion_head.sample(eps_fn, schedule(net), key, shape, net.inference, net.inference_steps)
 
 
 def make_sampler(net: PolicyNet, noise_dist: str) -> Callable[..., jax.Array]:
   """``sample_actions(params, obs_BxTxO, key, num_samples) -> (num_samples, B, H, A)`` (normalised units).
 
-  One forward pass: the transformer runs once, the head once over all samples (K times for diffusion)."""
+  One forward pass: the transformer runs once, the head once over all samples (K times for diffusion;
+  the transformer K times too with ``diffusion_denoiser="backbone"``)."""
 
   def sample_actions(params, obs_BxTxO, key, num_samples: int = 1):
     return sample(net, params, obs_BxTxO, key, num_samples, noise_dist)
@@ -239,10 +279,12 @@ def make_sampler(net: PolicyNet, noise_dist: str) -> Callable[..., jax.Array]:
 
 def sampler_name(model_cfg) -> str:
   """How a config's chunks are drawn: "one-pass" (energy, MSE) or "<inference>-<steps>" (diffusion, e.g.
-  "ddim-10"). ``model_cfg``: a ConfigDict or the plain dict a run's config.json holds."""
+  "ddim-10"; "ddpm-100-backbone" when the transformer is the denoiser). ``model_cfg``: a ConfigDict or the
+  plain dict a run's config.json holds."""
   if model_cfg["head"] != "diffusion":
     return "one-pass"
-  return f"{model_cfg.get('inference', 'ddim')}-{model_cfg.get('inference_steps', 10)}"
+  name = f"{model_cfg.get('inference', 'ddim')}-{model_cfg.get('inference_steps', 10)}"
+  return name + ("-backbone" if model_cfg.get("diffusion_denoiser", "head") == "backbone" else "")
 
 
 def count_params(params) -> int:

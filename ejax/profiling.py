@@ -88,18 +88,23 @@ def idle_summary(gaps: list[float], calls: int) -> dict:
           "median_short_us": sorted(short)[len(short) // 2] if short else 0.0}
 
 
+def _events(path: str | pathlib.Path) -> tuple[dict, list[dict], list[dict]]:
+  """A Perfetto trace's (pid -> process name, complete events, those on a device's timeline)."""
+  events = json.load(gzip.open(path, "rt"))
+  events = events["traceEvents"] if isinstance(events, dict) else events
+  names = {e["pid"]: e.get("args", {}).get("name", "") for e in events
+           if e.get("ph") == "M" and e.get("name") == "process_name"}
+  complete = [e for e in events if e.get("ph") == "X" and "dur" in e]
+  return names, complete, [e for e in complete if "/device:" in names.get(e["pid"], "")]
+
+
 def top_ops(path: str | pathlib.Path, k: int = 15) -> tuple[list[dict], dict]:
   """(rows, totals) of a Perfetto trace: rows = the ``k`` op names with the most summed time on the device
   timelines (host's if there is no device), each {name, process, total_us, count, share}; totals =
   {"timeline": "device" | "host", "total_us": all ops' time there, "count": how many ops ran there,
   "span_us": first start to last end, "by_kind": {kind: share of total_us} over every op (``kind_of``),
   "gaps": the timeline's idle gaps in time order (``idle_gaps``)}."""
-  events = json.load(gzip.open(path, "rt"))
-  events = events["traceEvents"] if isinstance(events, dict) else events
-  names = {e["pid"]: e.get("args", {}).get("name", "") for e in events
-           if e.get("ph") == "M" and e.get("name") == "process_name"}
-  complete = [e for e in events if e.get("ph") == "X" and "dur" in e]
-  device = [e for e in complete if "/device:" in names.get(e["pid"], "")]
+  names, complete, device = _events(path)
   timeline, chosen = ("device", device) if device else ("host", complete)
   sums, counts = collections.Counter(), collections.Counter()
   for e in chosen:
@@ -185,12 +190,7 @@ def by_scope(path: str | pathlib.Path, hlo_text: str, depth: int = 4, k: int = 2
   looked up in the compiled module's text and its whole time goes to the scope most of its op_names share
   (``scope_of``). Rows {scope, total_us, count, share}, the ``k`` largest; events whose instruction is not
   in the text (another module's, or none named) are summed as "(unattributed)"."""
-  events = json.load(gzip.open(path, "rt"))
-  events = events["traceEvents"] if isinstance(events, dict) else events
-  names = {e["pid"]: e.get("args", {}).get("name", "") for e in events
-           if e.get("ph") == "M" and e.get("name") == "process_name"}
-  complete = [e for e in events if e.get("ph") == "X" and "dur" in e]
-  device = [e for e in complete if "/device:" in names.get(e["pid"], "")]
+  _, complete, device = _events(path)
   ops = hlo_op_names(hlo_text)
   chosen = device or [e for e in complete if e.get("args", {}).get("hlo_op") in ops]
   sums, counts, label_of = collections.Counter(), collections.Counter(), {}

@@ -9,7 +9,8 @@ batch-1 latency and parameter count, from runs and a latency record made on the 
 Each ``--run`` is a training run directory (``report.json`` + ``config.json``, as ``python -m ejax.train``
 or ``benchmarks/pusht_sweep.py`` leave them), each ``--groups`` a ``benchmarks/group_sweep.py`` record (a
 row per group x variant, seeds pooled); its head, sampler and compute dtype pick the matching row of the
-latency record (``benchmarks/latency.py``) measured as ``--variant`` (default ``actor``: ``ejax.serve``).
+latency record (``benchmarks/latency.py``) measured as ``--variant`` (default ``actor``: ``ejax.serve``);
+several ``--latency`` records are joined (``merged``), as when the DP-T diffusion rows were timed apart.
 Writes ``OUT.md`` (table), ``OUT.png`` (x: latency, log scale; y: score, Diffusion Policy's PushT metric,
 which the paper's chart calls success; bubble area: parameters) and ``OUT.json``.
 """
@@ -64,6 +65,13 @@ def rows_for_groups(path: pathlib.Path, latency_rows: list[dict], variant: str =
                     latency_of(g["label"], want, latency_rows, variant), record.get("device"),
                     record.get("commit")) | {"steps": g.get("steps"), "batch_size": g.get("batch_size")})
   return out
+
+
+def merged(records: list[dict]) -> dict:
+  """Latency records as one: their rows in order, device / commit / command each said once, "; "-joined."""
+  say = lambda key: "; ".join(dict.fromkeys(str(r.get(key)) for r in records))  # noqa: E731
+  return {"rows": [row for r in records for row in r["rows"]], "device": say("device"),
+          "commit": say("commit"), "command": say("command")}
 
 
 def provenance(rows: list[dict], latency: dict, variant: str) -> tuple[str, str]:
@@ -126,14 +134,16 @@ def plot(rows: list[dict], latency: dict, path: pathlib.Path, variant: str = "ac
 
 def main(argv=None) -> int:
   p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-  p.add_argument("--latency", required=True, help="JSON written by benchmarks/latency.py")
+  p.add_argument("--latency", required=True, action="append",
+                 help="JSON written by benchmarks/latency.py (repeat: their rows are joined, e.g. the DP-T "
+                 "diffusion rows timed in a call of their own)")
   p.add_argument("--run", action="append", default=[], help="a training run directory (repeat)")
   p.add_argument("--groups", action="append", default=[], help="a group_sweep.json (repeat): one row per "
                  "group x variant")
   p.add_argument("--out", default="benchmarks/results/heads")
   p.add_argument("--variant", default="actor", help="which latency rows (benchmarks/latency.py --variants)")
   args = p.parse_args(argv)
-  latency = json.loads(pathlib.Path(args.latency).read_text())
+  latency = merged([json.loads(pathlib.Path(f).read_text()) for f in args.latency])
   if not args.run and not args.groups:
     p.error("give at least one --run or --groups")
   rows = [row_for(pathlib.Path(r), latency["rows"], args.variant) for r in args.run]

@@ -203,6 +203,17 @@ def test_heads_chart_joins_runs_with_their_latency_rows(tmp_path):
   (tmp_path / "e" / "config.json").write_text(json.dumps(mse))
   with pytest.raises(SystemExit, match="no latency row for head/sampler/dtype/variant"):
     chart.main(["--latency", str(latency), *runs, "--out", str(tmp_path / "heads2")])
+  # the MSE row's latency from a second record: rows joined, both commits in the caption
+  mse_lat = tmp_path / "mse_latency.json"
+  mse_lat.write_text(json.dumps({"rows": [{"head": "mse", "sampler": "one-pass", "compute_dtype": "float32",
+                                            "median_ms": 0.15, "p99_ms": 0.3, "variant": "actor"}],
+                                 "device": "cpu", "commit": "abd", "command": "y"}))
+  assert chart.main(["--latency", str(latency), "--latency", str(mse_lat), *runs,
+                     "--out", str(tmp_path / "heads3")]) == 0
+  rows = json.loads((tmp_path / "heads3.json").read_text())["rows"]
+  assert [(r["head"], r["latency_median_ms"]) for r in rows] == [("mse", 0.15), ("diffusion", 1.1)]
+  assert (tmp_path / "heads3.md").read_text().startswith(
+      "Latency: cpu, batch 1, variant actor, commit abc; abd, `x; y`.\n")
 
 
 def test_group_sweep_trains_variants_in_one_graph_and_evaluates_them(tmp_path, pusht_zarr):

@@ -127,6 +127,7 @@ def top_ops(path: str | pathlib.Path, k: int = 15) -> tuple[list[dict], dict]:
 _INSTR = re.compile(r"^\s*(?:ROOT\s+)?%?([\w.\-]+)\s*=")
 _OP_NAME = re.compile(r'op_name="([^"]*)"')
 _CALLS = re.compile(r"(?:calls|to_apply|body|condition)=%?([\w.\-]+)")
+_MODULE = re.compile(r"^\s*HloModule\s+([\w.\-]+)")
 _COMP = re.compile(r"^(?:ENTRY\s+)?%?([\w.\-]+)\s*\(.*\{\s*$")
 
 
@@ -189,13 +190,19 @@ def by_scope(path: str | pathlib.Path, hlo_text: str, depth: int = 4, k: int = 2
   """The device time of a trace per model scope: each device event's instruction (``args.hlo_op``) is
   looked up in the compiled module's text and its whole time goes to the scope most of its op_names share
   (``scope_of``). Rows {scope, total_us, count, share}, the ``k`` largest; events whose instruction is not
-  in the text (another module's, or none named) are summed as "(unattributed)"."""
+  in the text (none named, or another module's) are summed as "(unattributed)". Where the trace names the
+  text's module (``args.hlo_module``, as XLA's GPU events do), an event of another module counts as
+  another module's even if its instruction's name (``fusion.3``) is also in the text."""
   _, complete, device = _events(path)
   ops = hlo_op_names(hlo_text)
+  module = m.group(1) if (m := _MODULE.match(hlo_text)) else None
   chosen = device or [e for e in complete if e.get("args", {}).get("hlo_op") in ops]
+  named = module is not None and any(e.get("args", {}).get("hlo_module") == module for e in chosen)
   sums, counts, label_of = collections.Counter(), collections.Counter(), {}
   for e in chosen:
     instr = e.get("args", {}).get("hlo_op", "")
+    if named and e["args"].get("hlo_module") != module:
+      instr = ""  # another module's kernel of the same instruction name
     if instr not in label_of:
       labels = collections.Counter(scope_of(n, depth) for n in ops.get(instr, []))
       label_of[instr] = labels.most_common(1)[0][0] if labels else "(unattributed)"

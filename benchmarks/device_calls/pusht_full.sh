@@ -17,6 +17,8 @@ el train
 python -m ejax.train --exp pusht $PUSHT_LOWDIM_HDF5 --set model.compute_dtype=bfloat16 \
   --set eval.every_steps=${EVERY:-2000} --set eval.final_episodes=1000 --set train.time_limit_s=${TRAIN_S:-330} \
   --set seed=${SEED:-0} $EXTRA --workdir runs/full --no-progress
+# a run cut off by TRAIN_S has no final evaluation: its latest checkpoint gets one (not the full run's number)
+[ -f runs/full/report.json ] || python -m ejax.evaluate --ckpt runs/full --episodes 1000 --out runs/full/partial_eval.json
 if [ "${REPLAN:-0}" = 1 ]; then
   el "re-planning: fresh or held noise x Ta 8, 4"
   python -m ejax.evaluate --ckpt runs/full --episodes 1000 --replan-noise fresh held --action-steps 8 4 \

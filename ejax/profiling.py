@@ -201,7 +201,7 @@ def by_scope(path: str | pathlib.Path, hlo_text: str, depth: int = 4, k: int = 2
   sums, counts, label_of = collections.Counter(), collections.Counter(), {}
   for e in chosen:
     instr = e.get("args", {}).get("hlo_op", "")
-    if named and e["args"].get("hlo_module") != module:
+    if named and e.get("args", {}).get("hlo_module") != module:
       instr = ""  # another module's kernel of the same instruction name
     if instr not in label_of:
       labels = collections.Counter(scope_of(n, depth) for n in ops.get(instr, []))

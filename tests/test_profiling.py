@@ -145,16 +145,17 @@ def test_by_scope_leaves_another_modules_kernels_of_the_same_name_unattributed(t
   ev = lambda op, module, dur: {"ph": "X", "pid": 2, "name": op, "ts": 0, "dur": dur,  # noqa: E731
                                 "args": {"hlo_op": op, "hlo_module": module}}
   events = [{"ph": "M", "name": "process_name", "pid": 2, "args": {"name": "/device:GPU:0"}},
-            ev("loop_fusion.3", "jit_step", 30), ev("loop_fusion.3", "jit_other", 70)]
+            ev("loop_fusion.3", "jit_step", 30), ev("loop_fusion.3", "jit_other", 70),
+            {"ph": "X", "pid": 2, "name": "memcpy", "ts": 180, "dur": 5}]  # no args at all
   path = tmp_path / "t.trace.json.gz"
   with gzip.open(path, "wt") as f:
     json.dump({"traceEvents": events}, f)
   rows = profiling.by_scope(path, HLO)
-  assert [(r["scope"], r["total_us"]) for r in rows] == [("(unattributed)", 70.0),
+  assert [(r["scope"], r["total_us"]) for r in rows] == [("(unattributed)", 75.0),
                                                          ("Net.encode/block*/mlp", 30.0)]
   # a trace that names no module of the text's name is matched by instruction names alone
   assert profiling.by_scope(path, HLO.replace("HloModule jit_step", "HloModule jit_renamed"))[0] == {
-      "scope": "Net.encode/block*/mlp", "total_us": 100.0, "count": 2, "share": 1.0}
+      "scope": "Net.encode/block*/mlp", "total_us": 100.0, "count": 2, "share": 100 / 105}
 
 
 def test_profile_names_the_modules_of_a_real_flax_step(tmp_path):

@@ -200,9 +200,9 @@ def by_scope(path: str | pathlib.Path, hlo_text: str, depth: int = 4, k: int = 2
   named = module is not None and any(e.get("args", {}).get("hlo_module") == module for e in chosen)
   sums, counts, label_of = collections.Counter(), collections.Counter(), {}
   for e in chosen:
-    instr = e.get("args", {}).get("hlo_op", "")
-    if named and e.get("args", {}).get("hlo_module") != module:
-      instr = ""  # another module's kernel of the same instruction name
+    args = e.get("args", {})
+    # an event of another module is not the text's instruction of the same name
+    instr = args.get("hlo_op", "") if not named or args.get("hlo_module") == module else ""
     if instr not in label_of:
       labels = collections.Counter(scope_of(n, depth) for n in ops.get(instr, []))
       label_of[instr] = labels.most_common(1)[0][0] if labels else "(unattributed)"

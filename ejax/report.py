@@ -120,6 +120,9 @@ def _rows(summary: dict):
     yield "training episodes", (f"{n} + {aug} copies = {data['num_train_episodes_augmented']}" if aug else n)
     if "num_train_windows" in data:
       yield "training windows", data["num_train_windows"]
+  if "resumed_from_step" in summary:  # train seconds and the rate below are the last call's
+    yield "resumed from step", summary["resumed_from_step"]
+    yield "train seconds, all calls", f"{summary['train_seconds_total']:.2f}"
   for key in ("train_steps", "epochs", "batch_size", "params", "train_seconds", "train_steps_per_s",
               "eval_seconds", "eval_compile_seconds"):
     if key in summary:

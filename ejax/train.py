@@ -250,11 +250,13 @@ def train(cfg: ml_collections.ConfigDict, workdir: str | pathlib.Path | None = N
   state = init_state(tr, k["init"])
   main_process = sharding.is_main_process()
   mgr = checkpoint.manager(workdir, cfg.train.keep_ckpts)
+  seconds_before = 0.0
   if mgr.latest_step() is not None:
     if not resume:
       raise config.ConfigError(f"{workdir} already holds checkpoints (latest step {mgr.latest_step()}); "
                                "pass --resume to continue it or choose another --workdir")
     state, saved = checkpoint.restore(mgr, state)  # onto this run's mesh, whatever the saving run's was
+    seconds_before = float(saved.get("train_seconds", 0.0))  # the calls before this one (older records: 0)
     changed = [d for d in config.diff(ml_collections.ConfigDict(saved["config"]), cfg)
                if d not in RESUMABLE_CHANGES]
     if changed:
@@ -303,7 +305,8 @@ def train(cfg: ml_collections.ConfigDict, workdir: str | pathlib.Path | None = N
                 flush=True)
       timed_out = bool(cfg.train.time_limit_s) and time.monotonic() - start > cfg.train.time_limit_s
       if step % cfg.train.ckpt_every == 0 or step == stop or timed_out:
-        checkpoint.save(mgr, step, state, record)
+        seconds = seconds_before + time.monotonic() - start  # training of every call so far
+        checkpoint.save(mgr, step, state, dict(record, train_seconds=seconds))
       if timed_out:
         break
   finally:
@@ -314,14 +317,18 @@ def train(cfg: ml_collections.ConfigDict, workdir: str | pathlib.Path | None = N
     print(f"time limit reached at step {step}/{tr.total_steps}; continue with --resume", file=sys.stderr)
   elif step == tr.total_steps:
     finish(tr, state, workdir, evaluator, log_dir=workdir, train_seconds=train_seconds,
-           steps_this_run=step - first_step, progress=progress, commit=commit)
+           steps_this_run=step - first_step, progress=progress, commit=commit,
+           seconds_before=seconds_before if first_step else None)
   return tr, state
 
 
 def finish(tr: Trainer, state: TrainState, workdir: pathlib.Path, evaluator, log_dir, train_seconds: float,
-           steps_this_run: int, progress: bool, commit: str | None = None) -> dict:
+           steps_this_run: int, progress: bool, commit: str | None = None,
+           seconds_before: float | None = None) -> dict:
   """Final evaluation, recordings and the report (``commit``: the one the run started from; the report says
-  the commit at its end too where that differs)."""
+  the commit at its end too where that differs). ``train_seconds`` and the rate are this call's; a resumed
+  run (``seconds_before``: the training seconds its checkpoint records of the calls before) also reports
+  the step it resumed from and ``train_seconds_total``, the training of every call."""
   cfg = tr.cfg
   summary = {"exp": f"{cfg.run.exp}:{cfg.run.variant}",
              "command": "python -m ejax.train " + " ".join(sys.argv[1:]),
@@ -329,6 +336,9 @@ def finish(tr: Trainer, state: TrainState, workdir: pathlib.Path, evaluator, log
              "batch_size": cfg.train.batch_size, "params": policy_net.count_params(state.params),
              "train_seconds": train_seconds, "train_steps_per_s": steps_this_run / max(train_seconds, 1e-9),
              "data": {k: v for k, v in tr.info.items() if isinstance(v, (int, float, str))}}
+  if seconds_before is not None:
+    summary.update(resumed_from_step=tr.total_steps - steps_this_run,
+                   train_seconds_total=seconds_before + train_seconds)
   if commit:
     summary["commit"] = commit
   if evaluator:

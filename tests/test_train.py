@@ -94,6 +94,11 @@ def test_resume_reproduces_uninterrupted_run(tmp_path):
   chex.assert_trees_all_equal(resumed.opt_state, straight.opt_state)
   rows = metrics_log.read_jsonl(tmp_path / "split" / "metrics.jsonl")
   assert [r["step"] for r in rows if "train/loss" in r] == [5, 10, 15, 20]
+  # the report of a resumed run counts the training of both calls, and says where the last one began
+  split, whole = (json.loads((tmp_path / d / "report.json").read_text()) for d in ("split", "straight"))
+  assert split["resumed_from_step"] == 10 and "resumed_from_step" not in whole
+  assert split["train_seconds_total"] > split["train_seconds"] > 0
+  assert "| resumed from step | 10 |" in (tmp_path / "split" / "report.md").read_text()
 
 
 def test_refuses_to_overwrite_or_resume_a_different_config(tmp_path):

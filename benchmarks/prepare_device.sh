@@ -6,8 +6,9 @@
 #   .whlmin/  .whl without the OpenGL wheels (PyOpenGL, glfw: only the arm tasks' video renderer needs them)
 #   .devlow/  the PushT demonstrations without frames (keypoint, state; ~4 MiB)
 # carry [".whlmin", ".peerwhl", ".devlow"] (~61 MiB) to train low-dim PushT and drive gym-pusht in one call.
-# A call may carry 64 MiB: carry [".whl", ".devdata"] (~60 MiB) for training, [".whl", ".peerwhl"] (~62 MiB)
-# for benchmarks that need no demonstrations (latency, evaluation throughput, the gym-pusht peer). Idempotent.
+# A call may carry 64 MiB with the tree (~5 MiB): carry [".whlmin", ".devdata"] (~57 MiB) for training,
+# [".whl", ".peerwhl"] (~62 MiB) for benchmarks that need no demonstrations (latency, evaluation throughput,
+# the gym-pusht peer); [".whl", ".devdata"] no longer fits (2026-12-23). Idempotent.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY="${PYTHON:-.venv/bin/python}"

@@ -190,10 +190,11 @@ def batch_for_step(tr: Trainer, data: windows.WindowData, key_data: jax.Array, s
                                           sharding.batch_sharding(tr.mesh))
 
 
-def make_run_steps(tr: Trainer, max_traces: int | None = None):
+def make_run_steps(tr: Trainer, max_traces: int | None = None, compiler_options: dict | None = None):
   """Jitted ``run(state, data, key_data, key_train) -> (state, metrics)``: ``steps_per_call`` fused steps,
   metrics averaged over them. The state is donated. ``max_traces`` arms ``chex.assert_max_traces``
-  (its counter is global per function, so tests call ``chex.clear_trace_counter()`` first)."""
+  (its counter is global per function, so tests call ``chex.clear_trace_counter()`` first);
+  ``compiler_options`` go to this jit alone (the tests' fast-compile flags, overridden for one graph)."""
   train_step = make_train_step(tr)
 
   def run(state, data, key_data, key_train):
@@ -206,7 +207,8 @@ def make_run_steps(tr: Trainer, max_traces: int | None = None):
   if max_traces is not None:
     run = chex.assert_max_traces(run, n=max_traces)
   # the state keeps its layout from call to call (no resharding, no recompilation)
-  return jax.jit(run, donate_argnums=0, out_shardings=(state_shardings(tr), sharding.replicated(tr.mesh)))
+  return jax.jit(run, donate_argnums=0, out_shardings=(state_shardings(tr), sharding.replicated(tr.mesh)),
+                 compiler_options=compiler_options)
 
 
 def make_val_loss(tr: Trainer):
@@ -242,7 +244,9 @@ def default_workdir(cfg) -> pathlib.Path:
 
 
 def train(cfg: ml_collections.ConfigDict, workdir: str | pathlib.Path | None = None, resume: bool = False,
-          progress: bool = True) -> tuple[Trainer, TrainState]:
+          progress: bool = True, compiler_options: dict | None = None) -> tuple[Trainer, TrainState]:
+  """Train ``cfg`` in ``workdir`` (checkpoints, metrics, the report); ``compiler_options``: XLA options for
+  the train step's jit (a test on fast-compile flags asks for optimised code there)."""
   workdir = pathlib.Path(workdir) if workdir else default_workdir(cfg)
   commit = report.git_commit()  # the code this run starts from; the tree may move while it trains
   tr = make_trainer(cfg)
@@ -264,7 +268,7 @@ def train(cfg: ml_collections.ConfigDict, workdir: str | pathlib.Path | None = N
   record = record_for(tr)
   if main_process:
     (workdir / "config.json").write_text(json.dumps(record["config"], indent=2))
-  run_steps, val_loss = make_run_steps(tr), make_val_loss(tr)
+  run_steps, val_loss = make_run_steps(tr, compiler_options=compiler_options), make_val_loss(tr)
   evaluator = None
   if cfg.eval.enabled:
     evaluator = train_eval.RunEvaluator(cfg, tr.stats, tr.info["action_dim"], workdir, tr.mesh)

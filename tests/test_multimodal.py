@@ -4,6 +4,7 @@ noise draw per step a chunk's steps mix modes, with one draw per chunk the chunk
 import jax
 import numpy as np
 import pytest
+from conftest import OPTIMISED
 
 from ejax import config, probe, toy_data, train
 
@@ -11,7 +12,9 @@ from ejax import config, probe, toy_data, train
 def _train_and_sample(tmp_path, head, steps, overrides=()):
   cfg = config.apply_overrides(config.load("bimodal"),
                                [f"model.head={head}", f"train.num_steps={steps}", *overrides])
-  tr, state = train.train(cfg, tmp_path / f"{head}{len(overrides)}", progress=False)
+  # hundreds of steps: optimised code trains them faster than the suite's fast-compile flags (82 vs 130 s)
+  tr, state = train.train(cfg, tmp_path / f"{head}{len(overrides)}", progress=False,
+                          compiler_options=OPTIMISED)
   return cfg, probe.toy_chunks(tr, cfg, train.eval_params(cfg, state), 2000, jax.random.key(7))
 
 

@@ -10,7 +10,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import benchmark_script
+from conftest import OPTIMISED, benchmark_script
 from mcap.reader import make_reader
 
 from ejax import config, evaluate, policy, report, serve, train, train_eval
@@ -28,7 +28,8 @@ def trained(pusht_zarr, tmp_path_factory):
       "train.ckpt_every=600", "train.log_every=300", "train.val_every=300", "optim.lr=1e-3",
       "model.width=64", "model.depth=2", "model.head_width=128", "model.head_depth=2",
       f"eval.num_envs={EPISODES}", f"eval.max_steps={MAX_STEPS}", "eval.record_episodes=2"])
-  tr, state = train.train(cfg, workdir, progress=False)
+  # the 600 steps run ~2x faster optimised than at the suite's fast-compile flags (64 vs 119 s on 2 cores)
+  tr, state = train.train(cfg, workdir, progress=False, compiler_options=OPTIMISED)
   return cfg, tr, state, workdir
 
 

@@ -38,13 +38,14 @@ POST_SUCCESS_STEPS = 10
 
 
 def make_expert_rollout(env, init_fn, act_fn, max_steps: int, post_success: int = 0):
-  """-> rollout(key, num) -> (trace dict of (T, N, ...) arrays, final env state, (N,) steps recorded after
-  each episode's first success); pure and jittable. The steps recorded per episode are the final state's
-  ``info["steps"]``. ``post_success`` > 0 keeps each episode running (and recorded) for that many steps
-  after its first success instead of stopping it there, the expert going on with what it does (the arm
-  tasks' experts: their retreat), up to ``max_steps``; the env's success metric stays its max."""
+  """-> rollout(key, num, post_success=post_success) -> (trace dict of (T, N, ...) arrays, final env state,
+  (N,) steps recorded after each episode's first success); pure and jittable. The steps recorded per
+  episode are the final state's ``info["steps"]``. ``post_success`` > 0 keeps each episode running (and
+  recorded) for that many steps after its first success instead of stopping it there, the expert going on
+  with what it does (the arm tasks' experts: their retreat), up to ``max_steps``; the env's success metric
+  stays its max. Passed to the rollout as an array it is traced: one compiled graph serves every count."""
 
-  def rollout(key, num: int):
+  def rollout(key, num: int, post_success=post_success):
     key_env, key_expert, key_act = jax.random.split(key, 3)
     state = jax.vmap(env.reset)(jax.random.split(key_env, num))
     es = jax.vmap(init_fn)(jax.random.split(key_expert, num))
@@ -148,14 +149,14 @@ def generate(task: str, num: int, attempts: int, seed: int = 0, max_steps: int =
   from envs.robomimic import experts
   init_fn, act_fn = experts.make(task)
   env = registry.make(task, max_steps=max_steps)
-  rollout = jax.jit(make_expert_rollout(env, init_fn, act_fn, max_steps, post_success), static_argnums=1,
+  rollout = jax.jit(make_expert_rollout(env, init_fn, act_fn, max_steps), static_argnums=1,
                     compiler_options=getattr(env, "compiler_options", None))
   chunk = chunk or batch_size(attempts, getattr(env, "episode_chunk", None))
   t0 = time.perf_counter()
   parts = []
   for c in range(-(-attempts // chunk)):
     key = jax.random.key(seed) if chunk == attempts else jax.random.fold_in(jax.random.key(seed), c)
-    trace, state, extra = jax.device_get(jax.block_until_ready(rollout(key, chunk)))
+    trace, state, extra = jax.device_get(jax.block_until_ready(rollout(key, chunk, jnp.int32(post_success))))
     parts.append((trace, state.metrics["max_reward"], state.info["steps"], state.metrics["nonfinite"], extra))
     if progress:
       done = sum(len(p[1]) for p in parts)

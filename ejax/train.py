@@ -279,6 +279,7 @@ def train(cfg: ml_collections.ConfigDict, workdir: str | pathlib.Path | None = N
   progress = progress and main_process
   step, start = int(state.step), time.monotonic()
   first_step = step
+  last_log = (step, start)  # the rate logged is over the steps since the last log (the first: with compile)
   stop = min(tr.total_steps, cfg.train.stop_at_step or tr.total_steps)
   every = cfg.train.steps_per_call
   bar = tqdm.tqdm(total=tr.total_steps, initial=step, unit="step", disable=not progress, dynamic_ncols=True,
@@ -291,9 +292,10 @@ def train(cfg: ml_collections.ConfigDict, workdir: str | pathlib.Path | None = N
       bar.update(every)
       if step % cfg.train.log_every < every or step == stop:
         metrics = jax.device_get(metrics)
-        elapsed = max(time.monotonic() - start, 1e-9)
+        now = time.monotonic()
         log.write(step, metrics)
-        rate = (step - first_step) * cfg.train.batch_size / elapsed
+        rate = (step - last_log[0]) * cfg.train.batch_size / max(now - last_log[1], 1e-9)
+        last_log = (step, now)
         bar.set_postfix(loss=f"{float(metrics['loss']):.4f}", lr=f"{float(metrics['lr']):.2e}",
                         samples_per_s=f"{rate:.0f}")
         if not progress and main_process:

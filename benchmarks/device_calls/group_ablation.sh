@@ -15,7 +15,8 @@
 # - dpt: DP-T's flow of information (observations see each other, action t sees every observation and the
 #   actions <= t); the default causal mask differs only in the first observation not seeing the second.
 # - prefix: the prefix mask (observations see each other, actions see every token).
-# - s12000: the full run's 12,000 steps, for more seeds of it (0.888 / 0.878 for seeds 0 / 1): SEEDS="2 3".
+# - s12000: the full run's 12,000 steps, for more seeds of it (0.888 / 0.878 for seeds 0 / 1): ONLY=s12000
+#   SEEDS="2 3" (one 12,000-step model trained in 178-209 s on an H200, so two in one graph want most of a call).
 # Each group of 2 seeds took 106-125 s on an H100 including its compile (10,000 steps: 247 s), so the default
 # budget fits three (the 8-sample group took 189 s on 2026-12-23); groups that do not fit are skipped and
 # listed. The trained groups stay in runs/gcache, so the same command again on the still-warm machine loads
@@ -26,10 +27,11 @@
 source benchmarks/device_env.sh || exit 1
 DATA=$PUSHT_LOWDIM_ANY
 B="$DATA --set model.compute_dtype=bfloat16 --set train.num_steps=${STEPS:-3000}"
+ALL=(base "" hw256 "model.head_width=256" shared "model.noise_per_step=False" dpt "model.attention=dpt"
+     prefix "model.attention=prefix" s12000 "train.num_steps=12000")
+GROUPS_ARGS=()  # ONLY="s12000" (names, space-separated) trains those groups alone, in this order
+for ((i = 0; i < ${#ALL[@]}; i += 2)); do
+  [ -z "$ONLY" ] || [[ " $ONLY " == *" ${ALL[i]} "* ]] && GROUPS_ARGS+=(--group "${ALL[i]}" "${ALL[i+1]}" "")
+done
 python benchmarks/group_sweep.py --out runs/groups --seeds ${SEEDS:-0 1} --episodes ${EPISODES:-1000} \
-  --budget-s ${TRAIN_S:-430} --est-group-s 120 --cache runs/gcache --base "$B" --group base "" "" \
-  --group hw256 "model.head_width=256" "" \
-  --group shared "model.noise_per_step=False" "" \
-  --group dpt "model.attention=dpt" "" \
-  --group prefix "model.attention=prefix" "" \
-  --group s12000 "train.num_steps=12000" ""
+  --budget-s ${TRAIN_S:-430} --est-group-s 120 --cache runs/gcache --base "$B" "${GROUPS_ARGS[@]}"

@@ -53,7 +53,10 @@ def commits(started: str | None) -> dict:
   return {"commit": started or now, **({"commit_at_end": now} if started and started != now else {})}
 
 
-def plot_learning_curve(workdir: pathlib.Path, steps_per_epoch: int) -> pathlib.Path:
+def plot_learning_curve(workdir: pathlib.Path, steps_per_epoch: int,
+                        final: tuple[float, float, int] | None = None) -> pathlib.Path:
+  """Train / validation loss and the periodic scores against epochs from ``metrics.jsonl``, and ``final``
+  (epoch, score, episodes: the final evaluation) as a star beside them."""
   import matplotlib
   matplotlib.use("Agg")
   import matplotlib.pyplot as plt
@@ -69,13 +72,19 @@ def plot_learning_curve(workdir: pathlib.Path, steps_per_epoch: int) -> pathlib.
     ax.plot(*zip(*val), label="val loss", lw=1)
   ax.set_xlabel("epoch")
   ax.set_ylabel("loss")
-  if score:
+  if score or final:
     ax2 = ax.twinx()
-    ax2.plot(*zip(*score), "o-", color="C3", label="eval score")
+    if score:
+      ax2.plot(*zip(*score), "o-", color="C3", label="eval score")
+    if final:
+      ax2.plot([final[0]], [final[1]], "*", color="C3", ms=12, label=f"final, {final[2]} episodes")
     ax2.set_ylabel("score (mean max reward)")
     ax2.set_ylim(0, 1)
-    ax2.legend(loc="lower right")
-  ax.legend(loc="upper right")
+  # one legend for both axes, under the plot, where no curve runs
+  handles = [h for a in fig.axes for h in a.get_legend_handles_labels()[0]]
+  if handles:
+    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.15), ncol=len(handles),
+              frameon=False)
   ax.set_title(workdir.name)
   fig.tight_layout()
   path = workdir / "learning_curve.png"

@@ -372,7 +372,9 @@ def finish(tr: Trainer, state: TrainState, workdir: pathlib.Path, evaluator, log
       print(f"final evaluation, {episodes} episodes: score {ms['mean']:.3f} "
             f"(95% CI {ms['ci95'][0]:.3f}-{ms['ci95'][1]:.3f}), success {final['success']['mean']:.3f}")
   if sharding.is_main_process():  # every process evaluated (a collective); one writes
-    report.plot_learning_curve(workdir, tr.steps_per_epoch)
+    final_point = ((tr.total_steps / tr.steps_per_epoch, summary["final_eval"]["score"],
+                    summary["final_eval"]["episodes"]) if "final_eval" in summary else None)
+    report.plot_learning_curve(workdir, tr.steps_per_epoch, final=final_point)
     report.write(workdir, summary)
   return summary
 

@@ -323,14 +323,13 @@ def train(cfg: ml_collections.ConfigDict, workdir: str | pathlib.Path | None = N
     print(f"time limit reached at step {step}/{tr.total_steps}; continue with --resume", file=sys.stderr)
   elif step == tr.total_steps:
     finish(tr, state, workdir, evaluator, log_dir=workdir, train_seconds=train_seconds,
-           steps_this_run=step - first_step, progress=progress, commit=commit,
-           seconds_before=seconds_before if first_step else None)
+           steps_this_run=step - first_step, progress=progress, commit=commit, seconds_before=seconds_before)
   return tr, state
 
 
 def finish(tr: Trainer, state: TrainState, workdir: pathlib.Path, evaluator, log_dir, train_seconds: float,
            steps_this_run: int, progress: bool, commit: str | None = None,
-           seconds_before: float | None = None) -> dict:
+           seconds_before: float = 0.0) -> dict:
   """Final evaluation, recordings and the report (``commit``: the one the run started from; the report says
   the commit at its end too where that differs). ``train_seconds`` and the rate are this call's; a resumed
   run (``seconds_before``: the training seconds its checkpoint records of the calls before) also reports
@@ -342,7 +341,7 @@ def finish(tr: Trainer, state: TrainState, workdir: pathlib.Path, evaluator, log
              "batch_size": cfg.train.batch_size, "params": policy_net.count_params(state.params),
              "train_seconds": train_seconds, "train_steps_per_s": steps_this_run / max(train_seconds, 1e-9),
              "data": {k: v for k, v in tr.info.items() if isinstance(v, (int, float, str))}}
-  if seconds_before is not None:
+  if steps_this_run < tr.total_steps:  # resumed
     summary.update(resumed_from_step=tr.total_steps - steps_this_run,
                    train_seconds_total=seconds_before + train_seconds)
   if commit:

@@ -17,6 +17,7 @@ Each demo also holds actions_abs (T, 10): the goal pose each delta action set, a
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import sys
@@ -134,6 +135,18 @@ def batch_size(attempts: int, cap: int | None) -> int:
   return math.ceil(attempts / batches)
 
 
+@functools.lru_cache(maxsize=4)
+def _jitted_rollout(task: str, max_steps: int):
+  """(env, jitted expert rollout) per task and episode length, kept: a second generate() of the same task
+  (another post-success count or seed: both traced) reuses the compiled graph (~45 s for Lift on a CPU)."""
+  from envs import registry
+  from envs.robomimic import experts
+  init_fn, act_fn = experts.make(task)
+  env = registry.make(task, max_steps=max_steps)
+  return env, jax.jit(make_expert_rollout(env, init_fn, act_fn, max_steps), static_argnums=1,
+                      compiler_options=getattr(env, "compiler_options", None))
+
+
 def generate(task: str, num: int, attempts: int, seed: int = 0, max_steps: int = 400, chunk: int = 0,
              progress: bool = False, post_success: int = POST_SUCCESS_STEPS):
   """-> (Dataset of the first `num` successful demos, None if none succeeded; env; summary dict).
@@ -145,12 +158,7 @@ def generate(task: str, num: int, attempts: int, seed: int = 0, max_steps: int =
   from fold_in(key(seed), c)): the same work in less memory, with progress between batches. chunk = 0
   runs them all at once, unless that is more than the env's `episode_chunk` (the arm tasks on CPU, where
   XLA never finishes a vmap over 750 or more of their episodes): then as few equal batches as fit it."""
-  from envs import registry
-  from envs.robomimic import experts
-  init_fn, act_fn = experts.make(task)
-  env = registry.make(task, max_steps=max_steps)
-  rollout = jax.jit(make_expert_rollout(env, init_fn, act_fn, max_steps), static_argnums=1,
-                    compiler_options=getattr(env, "compiler_options", None))
+  env, rollout = _jitted_rollout(task, max_steps)
   chunk = chunk or batch_size(attempts, getattr(env, "episode_chunk", None))
   t0 = time.perf_counter()
   parts = []

@@ -9,6 +9,7 @@ import jax.numpy as jnp
 import ml_collections
 import numpy as np
 import pytest
+from conftest import OPTIMISED
 
 from ejax import config, policy, toy_data, train
 from ejax.data import normalize
@@ -204,7 +205,7 @@ def test_diffusion_samples_both_modes():
   cfg = config.apply_overrides(config.load("bimodal"), ["model.head=diffusion", "train.num_steps=300",
                                                         "train.ckpt_every=300"])
   with tempfile.TemporaryDirectory() as workdir:
-    tr, state = train.train(cfg, workdir, progress=False)
+    tr, state = train.train(cfg, workdir, progress=False, compiler_options=OPTIMISED)  # 300 steps: run-bound
   sample = policy_net.make_sampler(tr.net, cfg.model.noise_dist)
   act = sample(train.eval_params(cfg, state), jnp.zeros((2000, 2, cfg.data.obs_dim)), jax.random.key(7), 1)[0]
   mode_NxH, dist_NxH = toy_data.classify_steps(normalize.unnormalize(np.asarray(act), tr.stats["action"]))

@@ -222,6 +222,7 @@ def test_post_success_steps_keep_the_expert_going_after_its_first_success():
   success's. K = 0 cuts at the success; the default is 10, on the command line and in generate()."""
   ds0, _, s0 = generate.generate("lift", 3, 4, seed=0, max_steps=80, post_success=0)
   ds5, _, s5 = generate.generate("lift", 3, 4, seed=0, max_steps=80, post_success=5)
+  assert generate._jitted_rollout("lift", 80)[1]._cache_size() == 1  # both counts ran one compiled graph
   assert s0["successes"] == s5["successes"] >= 3 and s5["post_success_steps"] == 5
   assert s5["mean_success_length"] == s0["mean_success_length"]
   assert list(ds5.lengths) == [n + 5 for n in ds0.lengths]

@@ -21,6 +21,7 @@ import argparse
 import json
 import pathlib
 import sys
+import textwrap
 
 from ejax.model import policy_net
 
@@ -106,16 +107,11 @@ def plot(rows: list[dict], latency: dict, path: pathlib.Path, variant: str = "ac
   import matplotlib.pyplot as plt
   import matplotlib.ticker
 
-  fig, ax = plt.subplots(figsize=(7, 4.5))
+  fig, ax = plt.subplots(figsize=(8, 5))
   biggest = max(r["params"] for r in rows)
-  seen: dict = {}
-  for r in rows:
-    ax.scatter(r["latency_median_ms"], r["score"], s=1500 * r["params"] / biggest, alpha=0.5)
-    at = (r["latency_median_ms"], round(r["score"], 2))
-    nth = seen[at] = seen.get(at, -1) + 1  # rows at the same point: labels one under another
-    ax.annotate(f"{r['label']} ({r['sampler']}): {r['score']:.3f}, {r['params'] / 1e6:.1f} M",
-                (r["latency_median_ms"], r["score"]), textcoords="offset points", xytext=(0, -26 - 9 * nth),
-                ha="center", fontsize=6.5)
+  for r in rows:  # one colour a row, named in the legend (labels beside close bubbles overlap)
+    ax.scatter(r["latency_median_ms"], r["score"], s=1500 * r["params"] / biggest, alpha=0.5,
+               label=f"{r['label']} ({r['sampler']}): {r['score']:.3f}, {r['params'] / 1e6:.1f} M")
   ax.set_xscale("log")
   lo, hi = min(r["latency_median_ms"] for r in rows) / 2, max(r["latency_median_ms"] for r in rows) * 2
   ax.set_xlim(lo, hi)
@@ -125,8 +121,12 @@ def plot(rows: list[dict], latency: dict, path: pathlib.Path, variant: str = "ac
   ax.set_xlabel("batch-1 latency, median (ms, log scale)")
   ax.set_ylabel("PushT score (DP's mean max coverage)")
   ax.set_ylim(0, 1)
-  ax.set_title("PushT: score vs latency (area: parameters)\n" + "\n".join(provenance(rows, latency, variant)),
-               fontsize=8)
+  caption = [line for part in provenance(rows, latency, variant) for line in textwrap.wrap(part, 110)]
+  ax.set_title("\n".join(["PushT: score vs latency (area: parameters)", *caption]), fontsize=7)
+  legend = ax.legend(loc="lower right", fontsize=7, markerscale=0.3, title="label (sampler): score, params",
+                     title_fontsize=7)
+  for handle in legend.legend_handles:
+    handle.set_sizes([40])
   fig.tight_layout()
   fig.savefig(path, dpi=120)
   plt.close(fig)

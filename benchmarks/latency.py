@@ -4,10 +4,11 @@
                                  [--dtypes float32 bfloat16] [--out FILE]
     python benchmarks/latency.py --exp pusht_image --heads energy   # ResNet-18 on 2 frames + policy
 
-Median and p99 over ``calls`` device-synchronised calls after warm-up, per head and compute dtype, with the
-parameter count. Random weights: latency does not depend on their values. The diffusion head is measured
-with both samplers, DDPM-100 (Diffusion Policy's PushT setting) and DDIM-10, one row each (``sampler``);
-the one-pass heads' rows say ``one-pass``. ``--profile DIR`` traces 20 more calls per row with
+Median and p99 over ``calls`` device-synchronised calls after warm-up (per row at least 50 calls and at least
+``--warmup-s`` seconds of them, default 1), per head and compute dtype, with the parameter count. Random
+weights: latency does not depend on their values. The diffusion head is measured with both samplers,
+DDPM-100 (Diffusion Policy's PushT setting) and DDIM-10, one row each (``sampler``); the one-pass heads' rows
+say ``one-pass``. ``--profile DIR`` traces 20 more calls per row with
 ``jax.profiler`` (``ejax.profiling``): the costliest device ops, how many run per call, and the device's
 busy fraction (at batch 1 a low one means the call waits on launches, not on arithmetic), and the device
 time per model scope (``profiling.by_scope``: backbone blocks, head, sampling).
@@ -37,10 +38,14 @@ DIFFUSION_SAMPLERS = (["model.inference=ddpm", "model.inference_steps=100"],
 VARIANTS = ("jit", "actor", "actor_flat", "actor_const", "host")
 
 
-def timed(fn, args_list, warmup: int = 50) -> np.ndarray:
-  """Seconds per call of ``fn(*args)``, each call blocked on, after ``warmup`` calls."""
-  for args in args_list[:warmup]:
-    jax.block_until_ready(fn(*args))
+def timed(fn, args_list, warmup: int = 50, warmup_s: float = 0.0) -> np.ndarray:
+  """Seconds per call of ``fn(*args)``, each call blocked on, after a warm-up of at least ``warmup`` calls
+  and at least ``warmup_s`` seconds of calls (a GPU fresh from idle clocks up over the first ~second: on a
+  fresh H200 a 50-call warm-up read 0.825 ms where the same call took 0.498 ms minutes later)."""
+  t0, done = time.perf_counter(), 0
+  while done < warmup or time.perf_counter() - t0 < warmup_s:
+    jax.block_until_ready(fn(*args_list[done % len(args_list)]))
+    done += 1
   times = np.empty(len(args_list))
   for i, args in enumerate(args_list):
     t0 = time.perf_counter()
@@ -49,12 +54,13 @@ def timed(fn, args_list, warmup: int = 50) -> np.ndarray:
   return times
 
 
-def _stats(times: np.ndarray) -> dict:
-  return {"calls": len(times), "median_ms": float(np.median(times) * 1e3),
+def _stats(times: np.ndarray, warmup_s: float) -> dict:
+  return {"calls": len(times), "warmup_s": warmup_s, "median_ms": float(np.median(times) * 1e3),
           "p99_ms": float(np.quantile(times, 0.99) * 1e3), "xla_flags": os.environ.get("XLA_FLAGS", "")}
 
 
-def measure(cfg, calls: int, variants=("jit",), profile_dir: pathlib.Path | None = None) -> list[dict]:
+def measure(cfg, calls: int, variants=("jit",), profile_dir: pathlib.Path | None = None,
+            warmup_s: float = 0.0) -> list[dict]:
   """One row per variant: a batch-1 history (frames too for an image policy) -> one 16-action chunk, the
   env, policy and random weights built once for all of them.
 
@@ -83,7 +89,7 @@ def measure(cfg, calls: int, variants=("jit",), profile_dir: pathlib.Path | None
   rows = []
   for variant in variants:
     fn, args_list, hlo = _call(variant, cfg, pol, params, net_obs, env_obs, calls)
-    times = timed(fn, args_list)
+    times = timed(fn, args_list, warmup_s=warmup_s)
     prof = None
     if profile_dir is not None:
       name = f"{cfg.model.head}-{sampler}-{cfg.model.compute_dtype}-{variant}-{impl}"
@@ -93,7 +99,7 @@ def measure(cfg, calls: int, variants=("jit",), profile_dir: pathlib.Path | None
     rows.append({"profile": prof, "head": cfg.model.head, "sampler": sampler, "variant": variant,
                  "attention_impl": impl, "compute_dtype": cfg.model.compute_dtype,
                  "params": policy_net.count_params(params),
-                 **_stats(times), "chunk": [cfg.data.horizon, action_dim],
+                 **_stats(times, warmup_s), "chunk": [cfg.data.horizon, action_dim],
                  "executable_actions": cfg.data.n_action_steps, **impl_info})
   return rows
 
@@ -148,12 +154,12 @@ def _call(variant: str, cfg, pol, params, net_obs, env_obs, calls: int):
           lambda: actor.fn.lower(*actor.weights, env_obs, actor.key).compile().as_text())
 
 
-def floor(calls: int) -> dict:
+def floor(calls: int, warmup_s: float = 0.0) -> dict:
   """The launch floor: one jitted elementwise op on a (1, 2, 20) array, blocked on."""
   x = jnp.ones((1, 2, 20))
   fn = jax.jit(lambda z: z * 2.0)
   return {"head": "none", "sampler": "floor", "variant": "floor", "compute_dtype": "float32", "params": 0,
-          **_stats(timed(fn, [(x,)] * calls))}
+          **_stats(timed(fn, [(x,)] * calls, warmup_s=warmup_s), warmup_s)}
 
 
 def main(argv=None) -> int:
@@ -163,19 +169,21 @@ def main(argv=None) -> int:
   p.add_argument("--heads", nargs="+", default=["energy", "mse"], choices=policy_net.HEADS)
   p.add_argument("--dtypes", nargs="+", default=["float32", "bfloat16"])
   p.add_argument("--calls", type=int, default=1000)
+  p.add_argument("--warmup-s", type=float, default=1.0,
+                 help="warm-up per row: at least 50 calls and at least this many seconds of them")
   p.add_argument("--variants", nargs="+", default=["jit"], choices=VARIANTS)
   p.add_argument("--out", default="benchmarks/results/latency.json")
   p.add_argument("--profile", type=pathlib.Path, default=None, help="trace some calls into this directory")
   started = report.git_commit()  # the commit this run started from
   args = p.parse_args(argv)
-  rows = [floor(args.calls)]
+  rows = [floor(args.calls, args.warmup_s)]
   print(f"launch floor: median {rows[0]['median_ms']:.3f} ms", flush=True)
   for head in args.heads:
     for sampler in DIFFUSION_SAMPLERS if head == "diffusion" else ([],):
       for dtype in args.dtypes:
         cfg = config.apply_overrides(config.load(args.exp), args.overrides + [
             f"model.head={head}", f"model.compute_dtype={dtype}", *sampler])
-        for r in measure(cfg, args.calls, args.variants, args.profile):
+        for r in measure(cfg, args.calls, args.variants, args.profile, args.warmup_s):
           rows.append(r)
           print(f"{head:9s} {r['sampler']:9s} {dtype:9s} {r['variant']:10s} {r['attention_impl']:5s} "
                 f"{r['params'] / 1e6:6.2f} M "

@@ -4,12 +4,16 @@ commit, command). Correctness only: CPU timings say nothing about the GPU's."""
 import gzip
 import json
 import pathlib
+import time
 
+import jax
 import numpy as np
 import pytest
 from conftest import benchmark_script as script
 
 from ejax import config
+
+LATENCY_SMOKE = ["--exp", "pusht:smoke", "--warmup-s", "0"]  # no seconds of warm-up: CPU timings mean nothing
 
 
 def record(path: pathlib.Path) -> dict:
@@ -20,7 +24,7 @@ def record(path: pathlib.Path) -> dict:
 
 def test_latency_rows_per_head_and_sampler(tmp_path):
   out = tmp_path / "latency.json"
-  assert script("latency").main(["--exp", "pusht:smoke", "--heads", "energy", "mse", "diffusion",
+  assert script("latency").main([*LATENCY_SMOKE, "--heads", "energy", "mse", "diffusion",
                                  "--dtypes", "float32", "--calls", "5", "--out", str(out)]) == 0
   floor, *rows = record(out)["rows"]
   assert floor["variant"] == "floor" and 0 < floor["median_ms"] <= floor["p99_ms"]
@@ -28,12 +32,25 @@ def test_latency_rows_per_head_and_sampler(tmp_path):
       ("energy", "one-pass", "jit"), ("mse", "one-pass", "jit"), ("diffusion", "ddpm-100", "jit"),
       ("diffusion", "ddim-10", "jit")]
   assert all(r["params"] > 0 and 0 < r["median_ms"] <= r["p99_ms"] and r["calls"] == 5 for r in rows)
+  assert all(r["warmup_s"] == 0 for r in [floor, *rows])
   assert rows[0]["chunk"] == [16, 2] and rows[0]["executable_actions"] == 8
+
+
+def test_latency_warms_up_for_its_calls_and_its_seconds():
+  calls = []
+  fn = lambda i: calls.append(i) or jax.numpy.zeros(())  # noqa: E731
+  args = [(i,) for i in range(3)]
+  assert len(script("latency").timed(fn, args, warmup=4)) == 3
+  assert calls == [0, 1, 2, 0] + [0, 1, 2]  # 4 warm-up calls cycling through the arguments, then the 3 timed
+  calls.clear()
+  t0 = time.perf_counter()
+  script("latency").timed(fn, args, warmup=1, warmup_s=0.05)
+  assert time.perf_counter() - t0 >= 0.05 and len(calls) > 1 + 3
 
 
 def test_latency_of_the_backbone_denoiser_names_it(tmp_path):
   out = tmp_path / "latency.json"
-  assert script("latency").main(["--exp", "pusht:smoke", "--heads", "diffusion", "--dtypes", "float32",
+  assert script("latency").main([*LATENCY_SMOKE, "--heads", "diffusion", "--dtypes", "float32",
                                  "--set", "model.diffusion_denoiser=backbone", "--calls", "3",
                                  "--out", str(out)]) == 0
   rows = record(out)["rows"][1:]
@@ -43,7 +60,7 @@ def test_latency_of_the_backbone_denoiser_names_it(tmp_path):
 
 def test_latency_actor_variants(tmp_path):
   out = tmp_path / "latency.json"
-  assert script("latency").main(["--exp", "pusht:smoke", "--heads", "energy", "--dtypes", "bfloat16",
+  assert script("latency").main([*LATENCY_SMOKE, "--heads", "energy", "--dtypes", "bfloat16",
                                  "--variants", "actor", "actor_flat", "actor_const", "host", "--calls", "5",
                                  "--out", str(out)]) == 0
   rows = record(out)["rows"][1:]
@@ -55,7 +72,7 @@ def test_latency_actor_variants(tmp_path):
 
 def test_latency_profile_names_the_model_scopes(tmp_path):
   out = tmp_path / "latency.json"
-  assert script("latency").main(["--exp", "pusht:smoke", "--heads", "energy", "--dtypes", "float32",
+  assert script("latency").main([*LATENCY_SMOKE, "--heads", "energy", "--dtypes", "float32",
                                  "--variants", "jit", "actor_const", "--calls", "3", "--out", str(out),
                                  "--profile", str(tmp_path / "prof")]) == 0
   for row in record(out)["rows"][1:]:
@@ -66,7 +83,7 @@ def test_latency_profile_names_the_model_scopes(tmp_path):
 
 def test_latency_attention_impl_is_recorded(tmp_path):
   out = tmp_path / "latency.json"
-  assert script("latency").main(["--exp", "pusht:smoke", "--heads", "energy", "--dtypes", "bfloat16",
+  assert script("latency").main([*LATENCY_SMOKE, "--heads", "energy", "--dtypes", "bfloat16",
                                  "--set", "model.attention_impl=xla", "--variants", "jit", "actor_const",
                                  "--calls", "5", "--out", str(out)]) == 0
   assert [r["attention_impl"] for r in record(out)["rows"][1:]] == ["xla", "xla"]
@@ -74,7 +91,7 @@ def test_latency_attention_impl_is_recorded(tmp_path):
 
 def test_latency_pallas_rows_carry_their_settings_and_distance_from_flax(tmp_path):
   out = tmp_path / "latency.json"
-  assert script("latency").main(["--exp", "pusht:smoke", "--heads", "energy", "--dtypes", "float32",
+  assert script("latency").main([*LATENCY_SMOKE, "--heads", "energy", "--dtypes", "float32",
                                  "--set", "model.attention_impl=pallas", "--variants", "actor_const",
                                  "--calls", "3", "--out", str(out)]) == 0
   (row,) = record(out)["rows"][1:]

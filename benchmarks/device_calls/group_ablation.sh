@@ -17,6 +17,10 @@
 # - prefix: the prefix mask (observations see each other, actions see every token).
 # - s12000: the full run's 12,000 steps, for more seeds of it (0.888 / 0.878 for seeds 0 / 1): ONLY=s12000
 #   SEEDS="2 3" (one 12,000-step model trained in 178-209 s on an H200, so two in one graph want most of a call).
+# - lr: the learning rate, 1e-4 (the default, DP-T's at batch 256) / 2e-4 / 4e-4 as variants of one group (its
+#   own baseline inside it): we train at batch 1024, and lr 3e-4 was measured only under the old recipe (no
+#   dropout, no mirror images, EMA 0.999 / power 1: 0.511 vs 0.561), where it overfit.
+# - ema: the EMA's power, 0.75 (DP's) / 0.9 (a longer average late in training) as variants of one group.
 # Each group of 2 seeds took 106-125 s on an H100 including its compile (10,000 steps: 247 s), so the default
 # budget fits three (the 8-sample group took 189 s on 2026-12-23); groups that do not fit are skipped and
 # listed. The trained groups stay in runs/gcache, so the same command again on the still-warm machine loads
@@ -27,11 +31,14 @@
 source benchmarks/device_env.sh || exit 1
 DATA=$PUSHT_LOWDIM_ANY
 B="$DATA --set model.compute_dtype=bfloat16 --set train.num_steps=${STEPS:-3000}"
-ALL=(base "" hw256 "model.head_width=256" shared "model.noise_per_step=False" dpt "model.attention=dpt"
-     prefix "model.attention=prefix" s12000 "train.num_steps=12000")
+# name, overrides, scalar variants (ejax.sweep.SCALARS, one graph: group_sweep.py --group's three arguments)
+ALL=(base "" "" hw256 "model.head_width=256" "" shared "model.noise_per_step=False" ""
+     dpt "model.attention=dpt" "" prefix "model.attention=prefix" "" s12000 "train.num_steps=12000" ""
+     lr "" "optim.lr=1e-4,2e-4,4e-4" ema "" "ema.power=0.75,0.9")
 GROUPS_ARGS=()  # ONLY="s12000" (names, space-separated) trains those groups alone, in this order
-for ((i = 0; i < ${#ALL[@]}; i += 2)); do
-  [ -z "$ONLY" ] || [[ " $ONLY " == *" ${ALL[i]} "* ]] && GROUPS_ARGS+=(--group "${ALL[i]}" "${ALL[i+1]}" "")
+for ((i = 0; i < ${#ALL[@]}; i += 3)); do
+  [ -z "$ONLY" ] || [[ " $ONLY " == *" ${ALL[i]} "* ]] && GROUPS_ARGS+=(--group "${ALL[i]}" "${ALL[i+1]}" "${ALL[i+2]}")
 done
+[ -n "$ONLY" ] || GROUPS_ARGS=("${GROUPS_ARGS[@]:0:24}")  # without ONLY: the first six groups, as before
 python benchmarks/group_sweep.py --out runs/groups --seeds ${SEEDS:-0 1} --episodes ${EPISODES:-1000} \
   --budget-s ${TRAIN_S:-430} --est-group-s 120 --cache runs/gcache --base "$B" "${GROUPS_ARGS[@]}"

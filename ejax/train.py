@@ -38,7 +38,8 @@ from ejax.model import policy_net
 # Device layout may change too: a checkpoint restores onto any mesh.
 RESUMABLE_CHANGES = ("train.stop_at_step", "train.time_limit_s", "train.log_every", "train.val_every",
                      "run.workdir", "train.num_devices", "train.param_sharding", "train.fsdp_min_size",
-                     "model.inference_samples", "model.attention_impl")
+                     "model.inference_samples", "model.attention_impl",
+                     "eval.every_steps", "eval.every_epochs")  # when to evaluate: the training is the same
 
 
 @flax.struct.dataclass
@@ -77,6 +78,15 @@ def step_counts(train_cfg, num_windows: int) -> tuple[int, int]:
   if total <= 0:
     raise config.ConfigError("train.num_steps or train.num_epochs must be > 0")
   return math.ceil(total / k) * k, steps_per_epoch
+
+
+def eval_every_steps(eval_cfg, steps_per_epoch: int) -> int:
+  """Steps between a run's periodic evaluations: ``eval.every_steps`` where set, else ``eval.every_epochs``
+  epochs rounded to whole steps (at least 1); 0: none, the final evaluation alone."""
+  if eval_cfg.every_steps:
+    return int(eval_cfg.every_steps)
+  epochs = float(eval_cfg.get("every_epochs", 0) or 0)
+  return max(1, round(epochs * steps_per_epoch)) if epochs > 0 else 0
 
 
 RNG_IMPLS = ("threefry", "rbg")
@@ -282,6 +292,7 @@ def train(cfg: ml_collections.ConfigDict, workdir: str | pathlib.Path | None = N
   last_log = (step, start)  # the rate logged is over the steps since the last log (the first: with compile)
   stop = min(tr.total_steps, cfg.train.stop_at_step or tr.total_steps)
   every = cfg.train.steps_per_call
+  eval_every = eval_every_steps(cfg.eval, tr.steps_per_epoch)
   bar = tqdm.tqdm(total=tr.total_steps, initial=step, unit="step", disable=not progress, dynamic_ncols=True,
                   desc=f"{cfg.run.exp}:{cfg.run.variant}")
   timed_out = False
@@ -303,7 +314,7 @@ def train(cfg: ml_collections.ConfigDict, workdir: str | pathlib.Path | None = N
                 f"lr {float(metrics['lr']):.2e} samples/s {rate:.0f}", flush=True)
       if step % cfg.train.val_every < every or step == stop:
         log.write(step, jax.device_get(val_loss(eval_params(cfg, state), tr.val_data, k["val"])), "val")
-      if evaluator and cfg.eval.every_steps and step % cfg.eval.every_steps < every and step < stop:
+      if evaluator and eval_every and step % eval_every < every and step < stop:
         summary = evaluator.periodic(eval_params(cfg, state), step, step / tr.steps_per_epoch)
         log.write(step, {"score": summary["score"], "success": summary["success"]["mean"]}, "eval")
         if not progress and main_process:

@@ -100,7 +100,8 @@ def base_config() -> ml_collections.ConfigDict:
   cfg.eval.num_envs = 0
   cfg.eval.max_steps = 300
   cfg.eval.seed_start = 100000       # Diffusion Policy's test seeds: 100000, 100001, ...
-  cfg.eval.every_steps = 0            # periodic evaluation during training (0: only at the end)
+  cfg.eval.every_steps = 0            # periodic evaluation during training (0: only at the end) ...
+  cfg.eval.every_epochs = 0.0         # ... or every this many epochs (DP's rollout_every); every_steps wins
   cfg.eval.final_episodes = 0         # episodes of the final evaluation (0: num_envs)
   cfg.eval.best_k = 3                 # best-k checkpoints kept by score; the protocol averages them
   cfg.eval.record_episodes = 4        # episodes of the final evaluation saved as MP4 + MCAP

@@ -63,9 +63,13 @@ def get_config(variant: str = "default") -> ml_collections.ConfigDict:
   cfg.eval.env = "pusht"
   cfg.eval.num_envs = 1000
   cfg.eval.max_steps = 300
+  # every 50 epochs, as Diffusion Policy evaluates and checkpoints (rollout_every / checkpoint_every 50): the
+  # 600-epoch run's 11 periodic evaluations give the paper's protocol number, the mean of the best 3
+  cfg.eval.every_epochs = 50
   if variant == "smoke":
     _base.smoke(cfg, num_steps=20)
     cfg.data.max_train_episodes = 4
     cfg.eval.num_envs = 4
     cfg.eval.max_steps = 20
+    cfg.eval.every_epochs = 0
   return cfg

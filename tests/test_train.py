@@ -197,3 +197,53 @@ def test_rbg_keys_draw_dropout_and_noise_from_the_rng_bit_generator_and_still_le
   assert np.mean(losses[-5:]) < 0.6 * np.mean(losses[:2]), losses
   with pytest.raises(config.ConfigError, match="train.rng_impl='philox'; valid: threefry, rbg"):
     train.make_trainer(smoke("train.rng_impl=philox"))
+
+
+def test_eval_every_epochs_resolves_to_steps_and_every_steps_wins():
+  ev = ml_collections.ConfigDict({"every_steps": 0, "every_epochs": 50.0})
+  assert train.eval_every_steps(ev, steps_per_epoch=20) == 1000  # --exp pusht: 20 steps an epoch
+  assert train.eval_every_steps(ev, steps_per_epoch=83) == 4150  # pusht_image at batch 256
+  ev.every_epochs = 0.01
+  assert train.eval_every_steps(ev, steps_per_epoch=20) == 1  # never 0 while asked for
+  ev.every_steps = 7
+  assert train.eval_every_steps(ev, steps_per_epoch=20) == 7
+  ev.every_steps, ev.every_epochs = 0, 0.0
+  assert train.eval_every_steps(ev, steps_per_epoch=20) == 0
+  assert config.load("pusht").eval.every_epochs == 50  # Diffusion Policy's rollout_every
+
+
+def test_periodic_evaluations_run_on_schedule_and_give_the_protocol_number(tmp_path, pusht_zarr):
+  """The run evaluates every 5 steps (given in epochs) and reports the mean score of the best 2; the final
+  evaluation (step 20) is not one of them. Which checkpoints best/ keeps: the next test."""
+  cfg = config.apply_overrides(config.load("pusht:smoke"), [
+      f"data.path={pusht_zarr}", "eval.best_k=2", "eval.record_episodes=0"])
+  spe = train.make_trainer(cfg).steps_per_epoch
+  cfg = config.apply_overrides(cfg, [f"eval.every_epochs={5 / spe}"])
+  train.train(cfg, tmp_path, progress=False)
+  report = json.loads((tmp_path / "report.json").read_text())
+  history = report["eval_history"]
+  assert [h["step"] for h in history] == [5, 10, 15]
+  rows = [r for r in metrics_log.read_jsonl(tmp_path / "metrics.jsonl") if "eval/score" in r]
+  assert [(r["step"], r["eval/score"]) for r in rows] == [(h["step"], h["score"]) for h in history]
+  best = sorted((h["score"] for h in history), reverse=True)[:2]
+  assert report["protocol_score"] == pytest.approx(np.mean(best))
+  assert len([p for p in (tmp_path / "best").iterdir() if p.name.isdigit()]) == 2
+  assert report["final_eval"]["episodes"] == cfg.eval.num_envs
+
+
+def test_best_k_keeps_the_highest_scoring_checkpoints(tmp_path, pusht_zarr):
+  """best/ holds the parameters of the best_k periodic evaluations by score, whatever their order; the
+  protocol number is the mean of those scores (the rollout replaced by given scores)."""
+  from ejax import train_eval
+  cfg = config.apply_overrides(config.load("pusht:smoke"), [f"data.path={pusht_zarr}", "eval.best_k=3"])
+  ev = train_eval.RunEvaluator(cfg, {}, 2, tmp_path)
+  scores = {10: 0.4, 20: 0.9, 30: 0.1, 40: 0.7, 50: 0.8}
+  ev.run = lambda params, n, seed_start, record=0: ({"score": scores[int(params["step"])],
+                                                    "success": {"mean": 0.0}}, None, None, 0.0)
+  for step in scores:
+    ev.periodic({"step": np.int32(step), "w": np.full(3, step, np.float32)}, step, step / 10)
+  kept = sorted(int(p.name) for p in (tmp_path / "best").iterdir() if p.name.isdigit())
+  assert kept == [20, 40, 50]
+  assert ev.protocol_score() == pytest.approx((0.9 + 0.8 + 0.7) / 3)
+  restored = ev.best.restore(40)
+  np.testing.assert_array_equal(restored["w"], np.full(3, 40, np.float32))

@@ -1,6 +1,7 @@
 # Issue 5's "must show": the full `python -m ejax.train --exp pusht` run at the defaults (600 epochs of the 180
 # mirrored training episodes = 12,000 steps at batch 1024, dropout 0.1, alpha 0.5; bf16), a 1,000-episode evaluation every
-# EVERY steps (the paper's protocol number: the mean of the best 3) and a final one on 1,000 episodes, with the
+# 50 epochs (the config's eval.every_epochs, 1,000 steps; EVERY=N: every N steps; 2,000 up to 2026-12-24) for the
+# paper's protocol number (the mean of the best 3) and a final one on 1,000 episodes, with the
 # wall times of training and evaluation in report.json (SEED=N trains seed N: cfg.seed); then, on its final
 # checkpoint, `ejax.evaluate --diagnose` (per-episode table, map of the starts, videos of the 8 worst;
 # DIAGNOSE=0 skips it) and, with REPLAN=1 (run 2026-12-23: fresh noise at Ta 8 is best), the re-planning sweep
@@ -15,7 +16,7 @@
 source benchmarks/device_env.sh || exit 1
 el train
 python -m ejax.train --exp pusht $PUSHT_LOWDIM_HDF5 --set model.compute_dtype=bfloat16 \
-  --set eval.every_steps=${EVERY:-2000} --set eval.final_episodes=1000 --set train.time_limit_s=${TRAIN_S:-330} \
+  ${EVERY:+--set eval.every_steps=$EVERY} --set eval.final_episodes=1000 --set train.time_limit_s=${TRAIN_S:-330} \
   --set seed=${SEED:-0} $EXTRA --workdir runs/full --no-progress
 # a run cut off by TRAIN_S has no final evaluation: its latest checkpoint gets one (not the full run's number)
 [ -f runs/full/report.json ] || python -m ejax.evaluate --ckpt runs/full --episodes 1000 --out runs/full/partial_eval.json

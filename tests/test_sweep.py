@@ -87,7 +87,8 @@ def test_chunked_and_cached_groups_equal_one_graph(tmp_path, monkeypatch):
   np.testing.assert_array_equal(again.loss_CxK, first.loss_CxK)
   monkeypatch.undo()
 
-  files[1].unlink()  # cut off after one chunk: the next call, at another commit, trains only the other
+  # cut off after the first chunk (its file names the chunk's models, not their order: remove the second's)
+  sweep._cache_path(cache, cfg, first.variants[2:]).unlink()  # the next call, at another commit, trains it
   monkeypatch.setattr(sweep.report, "git_commit", lambda: "bbbb222")
   resumed = sweep.train_group(cfg, seeds, scalars, chunk=2, cache_dir=cache)
   assert resumed.seconds["cached_models"] == 2 and len(list(cache.glob("group_*.msgpack"))) == 2

@@ -10,7 +10,7 @@ import numpy as np
 import optax
 import pytest
 
-from ejax import checkpoint, config, metrics_log, optim, train
+from ejax import checkpoint, config, metrics_log, optim, train, train_eval
 
 
 def smoke(*overrides):
@@ -234,7 +234,6 @@ def test_periodic_evaluations_run_on_schedule_and_give_the_protocol_number(tmp_p
 def test_best_k_keeps_the_highest_scoring_checkpoints(tmp_path, pusht_zarr):
   """best/ holds the parameters of the best_k periodic evaluations by score, whatever their order; the
   protocol number is the mean of those scores (the rollout replaced by given scores)."""
-  from ejax import train_eval
   cfg = config.apply_overrides(config.load("pusht:smoke"), [f"data.path={pusht_zarr}", "eval.best_k=3"])
   ev = train_eval.RunEvaluator(cfg, {}, 2, tmp_path)
   scores = {10: 0.4, 20: 0.9, 30: 0.1, 40: 0.7, 50: 0.8}

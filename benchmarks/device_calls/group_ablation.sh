@@ -35,10 +35,11 @@ B="$DATA --set model.compute_dtype=bfloat16 --set train.num_steps=${STEPS:-3000}
 ALL=(base "" "" hw256 "model.head_width=256" "" shared "model.noise_per_step=False" ""
      dpt "model.attention=dpt" "" prefix "model.attention=prefix" "" s12000 "train.num_steps=12000" ""
      lr "" "optim.lr=1e-4,2e-4,4e-4" ema "" "ema.power=0.75,0.9")
-GROUPS_ARGS=()  # ONLY="s12000" (names, space-separated) trains those groups alone, in this order
+# ONLY="s12000" (names, space-separated) trains those groups alone, in ALL's order; lr and ema only by name
+ONLY=${ONLY:-base hw256 shared dpt prefix s12000}
+GROUPS_ARGS=()
 for ((i = 0; i < ${#ALL[@]}; i += 3)); do
-  [ -z "$ONLY" ] || [[ " $ONLY " == *" ${ALL[i]} "* ]] && GROUPS_ARGS+=(--group "${ALL[i]}" "${ALL[i+1]}" "${ALL[i+2]}")
+  [[ " $ONLY " == *" ${ALL[i]} "* ]] && GROUPS_ARGS+=(--group "${ALL[i]}" "${ALL[i+1]}" "${ALL[i+2]}")
 done
-[ -n "$ONLY" ] || GROUPS_ARGS=("${GROUPS_ARGS[@]:0:24}")  # without ONLY: the first six groups, as before
 python benchmarks/group_sweep.py --out runs/groups --seeds ${SEEDS:-0 1} --episodes ${EPISODES:-1000} \
   --budget-s ${TRAIN_S:-430} --est-group-s 120 --cache runs/gcache --base "$B" "${GROUPS_ARGS[@]}"

@@ -38,6 +38,12 @@ def compiler_options() -> dict:
   return {"xla_cpu_use_fusion_emitters": False} if jax.default_backend() == "cpu" else {}
 
 
+# XLA's own optimisation defaults, said explicitly for one jit: a graph that must run optimised even in a
+# process whose XLA_FLAGS ask for fast, unoptimised compiles (the test suite's, tests/conftest.py), e.g. the
+# host-side frame drawings (envs/pusht/render.py) and the few tests whose graphs run long.
+OPTIMISED = {"xla_backend_optimization_level": 3, "xla_llvm_disable_expensive_passes": False}
+
+
 def freeze_where(done, old: State, new: State) -> State:
   """`old` where `done` (a scalar per env), else `new`: masks the whole pytree so done envs stay put."""
   return jax.tree_util.tree_map(lambda o, n: jnp.where(done, o, n), old, new)

@@ -35,10 +35,18 @@ _FRESH_CACHE: list[str] = []  # the cache directory this process made (the contr
 # Tests check behaviour, not speed, and compiling is most of a CPU test's time: XLA skips its slow
 # optimisations for the whole run (every xdist worker and test subprocess inherits XLA_FLAGS), which took
 # the suite from 1,655 to 965 s on this repo's 2-core machine. The few tests whose graphs run long enough
-# to want optimised code ask for it per jit (``OPTIMISED``). An XLA_FLAGS already set is left alone;
-# EJAX_TEST_FAST_COMPILE=off keeps XLA's defaults.
+# to want optimised code ask for it per jit (``OPTIMISED``, envs.base's). An XLA_FLAGS already set is left
+# alone; EJAX_TEST_FAST_COMPILE=off keeps XLA's defaults.
 FAST_COMPILE = "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true"
-OPTIMISED = {"xla_backend_optimization_level": 3, "xla_llvm_disable_expensive_passes": False}
+
+
+def __getattr__(name: str):
+  """``from conftest import OPTIMISED``: envs.base's, imported on first use (importing jax here, before
+  pytest_configure has set JAX_COMPILATION_CACHE_DIR, would leave the tests without their cache)."""
+  if name == "OPTIMISED":
+    from envs.base import OPTIMISED
+    return OPTIMISED
+  raise AttributeError(name)
 
 
 def perturbed(params, scale=0.1):

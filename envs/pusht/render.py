@@ -15,6 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from envs import base
 from envs.pusht import raster
 
 WORLD = raster.WORLD
@@ -26,15 +27,14 @@ GOAL_RGB, BLOCK_RGB, BLOCK_EDGE_RGB, AGENT_RGB, AGENT_INNER_RGB, WALL_RGB = (
 )
 
 
-# XLA's own defaults, said explicitly: these host-side drawings are compiled optimised even in a process
-# whose XLA_FLAGS ask for fast, unoptimised compiles (the test suite's), where a 256 px video frame took
-# 52 ms instead of 28 ms on a 2-core CPU (a run's videos and a diagnosis's: hundreds of frames)
-OPTIMISED = {"xla_backend_optimization_level": 3, "xla_llvm_disable_expensive_passes": False}
+# Compiled optimised (envs.base.OPTIMISED) even under the test suite's fast-compile XLA_FLAGS, where a
+# 256 px video frame took 52 ms instead of 28 ms on a 2-core CPU (a run's videos and a diagnosis's: hundreds
+# of frames).
 
 
 @functools.lru_cache(maxsize=None)
 def _jitted(size: int):
-  return jax.jit(functools.partial(raster.render, size=size), compiler_options=OPTIMISED)
+  return jax.jit(functools.partial(raster.render, size=size), compiler_options=base.OPTIMISED)
 
 
 def render(state_5, size: int = 96, action_2=None) -> np.ndarray:

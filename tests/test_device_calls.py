@@ -1,0 +1,135 @@
+"""The GPU calls in benchmarks/device_calls/, dry-run on the CPU: each script runs under bash with
+``python``, ``python3`` and ``nvidia-smi`` replaced by stubs that record their arguments, and every recorded
+command is checked as its program would check it first: the module or script exists, a module's argument
+parser (``ejax.train``, ``ejax.evaluate``, ``ejax.data.generate``) takes its flags, and the experiment and
+``--set`` / ``--base`` / ``--group`` / ``--run`` overrides build a config. A device machine comes
+seldom (benchmarks/RESULTS.md, "Not yet measured"), so a call must not be spent on a typo in a key.
+
+Besides each script's defaults, the calls RESULTS.md queues next run with their environment variables."""
+
+from __future__ import annotations
+
+import functools
+import importlib
+import importlib.util
+import os
+import pathlib
+import shlex
+import subprocess
+
+import pytest
+
+from ejax import config
+
+REPO = pathlib.Path(__file__).resolve().parents[1]
+CALLS = REPO / "benchmarks" / "device_calls"
+SEP = "\037"
+STUB = f"""#!/bin/bash
+{{ printf '%s{SEP}' "$(basename "$0")" "$@"; printf '\\n'; }} >> "$EJAX_STUB_LOG"
+"""
+# (script, environment): the defaults of every script, and the queued calls of RESULTS.md
+CASES = [(p.name, {}) for p in sorted(CALLS.glob("*.sh")) if p.name != "notebook_full.sh"] + [
+    ("notebook_full.sh", {"NB": "ablation_alpha"}),
+    ("group_ablation.sh", {"ONLY": "base dpt prefix lr ema"}),
+    ("image_train.sh", {"BENCH": "0", "TRAIN_S": "235", "EVERY": "2075", "SEED": "1",
+                        "EXTRA": "--set train.num_epochs=150"}),
+    ("image_train.sh", {"BENCH": "0", "EXTRA": "--set train.batch_size=1024 --set train.num_epochs=400"}),
+    ("pusht_full.sh", {"SEED": "2", "DIAGNOSE": "0", "EVERY": "2000", "G_SEEDS": "3",
+                       "G_ARGS": "--est-group-s 230 --group s12000 'train.num_steps=12000' ''"}),
+    ("pusht_full.sh", {"REPLAN": "1"}),
+    ("latency_actor.sh", {"PARTS": "train"}),
+]
+
+
+def _dry_run(tmp_path: pathlib.Path, script: str, env_vars: dict) -> tuple[subprocess.CompletedProcess, list]:
+  """``bash script C`` in a scratch directory that sees the repo's benchmarks/ and notebooks/; returns the
+  process and the stubbed commands, each as its argv."""
+  bin_dir, out = tmp_path / "bin", tmp_path / "out"
+  bin_dir.mkdir()
+  out.mkdir()
+  for name in ("python", "python3", "nvidia-smi"):
+    (bin_dir / name).write_text(STUB)
+    (bin_dir / name).chmod(0o755)
+  for name in ("benchmarks", "notebooks"):
+    (tmp_path / name).symlink_to(REPO / name)
+  (tmp_path / ".whlmin").mkdir()
+  (tmp_path / ".whlmin" / "stub.whl").write_text("")
+  log = tmp_path / "calls.log"
+  env = dict(os.environ, PATH=f"{bin_dir}:{os.environ['PATH']}", OUT=str(out), EJAX_STUB_LOG=str(log),
+             **env_vars)
+  proc = subprocess.run(["bash", str(CALLS / script), "abc1234"], cwd=tmp_path, env=env, capture_output=True,
+                        text=True, timeout=60)
+  lines = log.read_text().splitlines() if log.exists() else []
+  return proc, [line.split(SEP)[:-1] for line in lines]
+
+
+@functools.cache
+def _group_sweep():
+  """benchmarks/group_sweep.py as a module (its parse_scalars reads a group's variants)."""
+  spec = importlib.util.spec_from_file_location("group_sweep", REPO / "benchmarks" / "group_sweep.py")
+  module = importlib.util.module_from_spec(spec)
+  spec.loader.exec_module(module)
+  return module
+
+
+def _value(argv: list[str], flag: str, default=None):
+  return argv[argv.index(flag) + 1] if flag in argv else default
+
+
+def _override_sets(argv: list[str]) -> list[list[str]]:
+  """The override lists the program builds configs from: its --set values, or --base plus each --group's
+  (or --run's) overrides, a group's scalar variants as their first values."""
+  base = [argv[i + 1] for i, a in enumerate(argv) if a == "--set"]
+  base += [t for t in shlex.split(_value(argv, "--base", "")) if t != "--set"]
+  groups = []
+  for i, a in enumerate(argv):
+    if a == "--group":
+      _, overrides, scalars = argv[i + 1:i + 4]
+      firsts = [f"{k}={v[0]}" for k, v in _group_sweep().parse_scalars(scalars).items()]
+      groups.append(shlex.split(overrides) + firsts)
+    if a == "--run":
+      groups.append(shlex.split(argv[i + 2]))
+  return [base + g for g in groups] or [base]
+
+
+@pytest.mark.parametrize("script,env_vars", CASES,
+                         ids=[f"{s}{'[' + ','.join(e) + ']' if e else ''}" for s, e in CASES])
+def test_device_call_runs_commands_that_exist_with_valid_configs(tmp_path, script, env_vars):
+  proc, calls = _dry_run(tmp_path, script, env_vars)
+  assert proc.returncode == 0, proc.stdout + proc.stderr
+  assert "command not found" not in proc.stderr and "syntax error" not in proc.stderr, proc.stderr
+  programs = [argv for argv in calls if argv[0] == "python"]
+  if script != "pack.sh":
+    assert programs, f"{script} ran no python command: {calls}"
+  for argv in programs:
+    args = argv[1:]
+    if args[0] == "-c":
+      continue
+    if args[0] == "-m":
+      target = args[1]
+      assert importlib.util.find_spec(target) is not None, f"{script}: no module {target}"
+      module = importlib.import_module(target)
+      if hasattr(module, "parse_args"):  # ejax.train, ejax.evaluate, ejax.data.generate: their flags
+        try:
+          module.parse_args(args[2:])
+        except SystemExit:
+          pytest.fail(f"{script} {env_vars}: {target} refuses its arguments {args[2:]}"[:600])
+    else:
+      target = args[0]
+      assert (REPO / target).is_file(), f"{script}: no script {target}"
+    if target == "ejax.train" or "--set" in args or "--base" in args:  # builds a config from overrides
+      exp = _value(args, "--exp", "pusht")
+      for overrides in _override_sets(args):
+        try:
+          config.apply_overrides(config.load(exp), overrides)
+        except config.ConfigError as e:
+          pytest.fail(f"{script} {env_vars}: {target} --exp {exp}: {e}"[:600])
+
+
+def test_a_misspelt_key_in_a_queued_call_is_caught(tmp_path):
+  """The check above fails on a bad key: the same dry run with one misspelt in EXTRA."""
+  _, calls = _dry_run(tmp_path, "image_train.sh", {"BENCH": "0", "EXTRA": "--set train.num_epoch=150"})
+  train = next(argv for argv in calls if argv[:3] == ["python", "-m", "ejax.train"])
+  (overrides,) = _override_sets(train[1:])
+  with pytest.raises(config.ConfigError, match="train.num_epoch"):
+    config.apply_overrides(config.load(_value(train, "--exp")), overrides)

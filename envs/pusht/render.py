@@ -27,13 +27,11 @@ GOAL_RGB, BLOCK_RGB, BLOCK_EDGE_RGB, AGENT_RGB, AGENT_INNER_RGB, WALL_RGB = (
 )
 
 
-# Compiled optimised (envs.base.OPTIMISED) even under the test suite's fast-compile XLA_FLAGS, where a
-# 256 px video frame took 52 ms instead of 28 ms on a 2-core CPU (a run's videos and a diagnosis's: hundreds
-# of frames).
-
-
 @functools.lru_cache(maxsize=None)
 def _jitted(size: int):
+  # compiled optimised (envs.base.OPTIMISED) even under the test suite's fast-compile XLA_FLAGS, where a
+  # 256 px video frame took 52 ms instead of 28 ms on a 2-core CPU (a run's videos and a diagnosis's:
+  # hundreds of frames)
   return jax.jit(functools.partial(raster.render, size=size), compiler_options=base.OPTIMISED)
 
 

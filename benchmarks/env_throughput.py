@@ -81,7 +81,7 @@ def bench_one(env: pusht_env.PushT, num_envs: int, n_steps: int, repeats: int, c
   }
 
 
-def main(argv=None) -> list[dict]:
+def parse_args(argv=None) -> argparse.Namespace:
   parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
   parser.add_argument("--num-envs", type=int, nargs="+", default=[4096, 16384, 65536])
   parser.add_argument("--steps", type=int, default=300)
@@ -90,7 +90,11 @@ def main(argv=None) -> list[dict]:
   parser.add_argument("--solver-iterations", type=int, default=None)
   parser.add_argument("--ls-iterations", type=int, default=None)
   parser.add_argument("--out", default="benchmarks/results/env_throughput.json")
-  args = parser.parse_args(argv)
+  return parser.parse_args(argv)
+
+
+def main(argv=None) -> list[dict]:
+  args = parse_args(argv)
 
   env_kwargs = {"max_steps": args.steps}
   if args.solver_iterations is not None:

@@ -21,15 +21,19 @@ import numpy as np
 from ejax import config, evaluate, policy, report
 
 
-def main(argv=None) -> int:
+def parse_args(argv=None) -> argparse.Namespace:
   p = argparse.ArgumentParser()
   p.add_argument("--exp", default="pusht")
   p.add_argument("--set", dest="overrides", action="append", default=[])
   p.add_argument("--episodes", type=int, nargs="+", default=[1000, 10000])
   p.add_argument("--repeats", type=int, default=3)
   p.add_argument("--out", default="benchmarks/results/eval_throughput.json")
+  return p.parse_args(argv)
+
+
+def main(argv=None) -> int:
   started = report.git_commit()  # the commit this run started from
-  args = p.parse_args(argv)
+  args = parse_args(argv)
   cfg = config.apply_overrides(config.load(args.exp), args.overrides)
   env = evaluate.make_env(cfg)  # pusht_image: frames rendered in the graph, the ResNet in the loop
   pol, params = policy.untrained(cfg, env, jax.random.key(0))

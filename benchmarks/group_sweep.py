@@ -69,7 +69,7 @@ def reevaluated(group: sweep.Trained, name: str, overrides: list[str]) -> sweep.
   return dataclasses.replace(group, name=name, cfg=cfg, policy=pol)
 
 
-def main(argv=None) -> int:
+def parse_args(argv=None) -> argparse.Namespace:
   p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
   p.add_argument("--exp", default="pusht")
   p.add_argument("--out", required=True)
@@ -84,8 +84,12 @@ def main(argv=None) -> int:
                       "(e.g. model.inference=ddpm model.inference_steps=100)")
   p.add_argument("--cache", default=None,
                  help="directory keeping every trained group (a cut-off call, run again, goes on)")
+  return p.parse_args(argv)
+
+
+def main(argv=None) -> int:
   started = report.git_commit()  # the commit this run started from
-  args = p.parse_args(argv)
+  args = parse_args(argv)
   out = pathlib.Path(args.out)
   out.mkdir(parents=True, exist_ok=True)
   base = [t for t in shlex.split(args.base) if t != "--set"]

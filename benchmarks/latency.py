@@ -162,7 +162,7 @@ def floor(calls: int, warmup_s: float = 0.0) -> dict:
           **_stats(timed(fn, [(x,)] * calls, warmup_s=warmup_s), warmup_s)}
 
 
-def main(argv=None) -> int:
+def parse_args(argv=None) -> argparse.Namespace:
   p = argparse.ArgumentParser()
   p.add_argument("--exp", default="pusht")
   p.add_argument("--set", dest="overrides", action="append", default=[])
@@ -174,8 +174,12 @@ def main(argv=None) -> int:
   p.add_argument("--variants", nargs="+", default=["jit"], choices=VARIANTS)
   p.add_argument("--out", default="benchmarks/results/latency.json")
   p.add_argument("--profile", type=pathlib.Path, default=None, help="trace some calls into this directory")
+  return p.parse_args(argv)
+
+
+def main(argv=None) -> int:
   started = report.git_commit()  # the commit this run started from
-  args = p.parse_args(argv)
+  args = parse_args(argv)
   rows = [floor(args.calls, args.warmup_s)]
   print(f"launch floor: median {rows[0]['median_ms']:.3f} ms", flush=True)
   for head in args.heads:

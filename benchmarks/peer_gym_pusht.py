@@ -157,7 +157,7 @@ def paired_summary(ejax: dict, peer: dict, z: float = 1.96) -> dict:
   return out
 
 
-def main(argv=None) -> int:
+def parse_args(argv=None) -> argparse.Namespace:
   p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
   p.add_argument("--exp", default="pusht")
   p.add_argument("--set", dest="overrides", action="append", default=[])
@@ -170,8 +170,12 @@ def main(argv=None) -> int:
                  "paired comparison")
   p.add_argument("--paired-noise", action="store_true", help="each episode's policy noise from its seed, "
                  "the same on both sides")
+  return p.parse_args(argv)
+
+
+def main(argv=None) -> int:
   started = report.git_commit()  # the commit this run started from
-  args = p.parse_args(argv)
+  args = parse_args(argv)
   cfg = config.apply_overrides(config.load(args.exp), args.overrides + [f"eval.max_steps={args.max_steps}"])
   env = evaluate.make_env(cfg)
   if args.ckpt:

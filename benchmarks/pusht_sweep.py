@@ -23,7 +23,7 @@ import jax
 from ejax import config, report, train
 
 
-def main(argv=None) -> int:
+def parse_args(argv=None) -> argparse.Namespace:
   p = argparse.ArgumentParser()
   p.add_argument("--exp", default="pusht")
   p.add_argument("--out", required=True)
@@ -31,8 +31,12 @@ def main(argv=None) -> int:
   p.add_argument("--run", nargs=2, action="append", metavar=("NAME", "OVERRIDES"), required=True)
   p.add_argument("--budget-s", type=float, default=540.0)
   p.add_argument("--est-run-s", type=float, default=90.0, help="skip a run if less than this is left")
+  return p.parse_args(argv)
+
+
+def main(argv=None) -> int:
   started = report.git_commit()  # the commit this run started from
-  args = p.parse_args(argv)
+  args = parse_args(argv)
   out = pathlib.Path(args.out)
   out.mkdir(parents=True, exist_ok=True)
   jax.config.update("jax_compilation_cache_dir", str(out / "xla_cache"))

@@ -71,7 +71,7 @@ def measure(cfg, calls: int, profile_dir: pathlib.Path | None = None) -> dict:
           "achieved_tflops": flops * steps / seconds / 1e12 if flops else None}
 
 
-def main(argv=None) -> int:
+def parse_args(argv=None) -> argparse.Namespace:
   p = argparse.ArgumentParser()
   p.add_argument("--exp", default="pusht")
   p.add_argument("--set", dest="overrides", action="append", default=[])
@@ -79,8 +79,12 @@ def main(argv=None) -> int:
   p.add_argument("--calls", type=int, default=20)
   p.add_argument("--out", default="benchmarks/results/train_throughput.json")
   p.add_argument("--profile", type=pathlib.Path, default=None, help="trace a few calls into this directory")
+  return p.parse_args(argv)
+
+
+def main(argv=None) -> int:
   started = report.git_commit()  # the commit this run started from
-  args = p.parse_args(argv)
+  args = parse_args(argv)
   rows = []
   for dtype in args.dtypes:
     cfg = config.apply_overrides(config.load(args.exp), args.overrides + [f"model.compute_dtype={dtype}"])

@@ -90,14 +90,18 @@ def _inline(path: pathlib.Path) -> dict:
   return nb
 
 
-def main(argv=None) -> int:
+def parse_args(argv=None) -> argparse.Namespace:
   p = argparse.ArgumentParser(prog="python -m ejax.notebooks", description=__doc__.splitlines()[0])
   p.add_argument("notebooks", nargs="*", help="default: every notebooks/*.ipynb")
   p.add_argument("--inplace", action="store_true", help="save the outputs into the notebook files")
   p.add_argument("--timeout", type=int, default=None, help="jupyter runner: seconds per cell (default: none)")
   p.add_argument("--runner", choices=RUNNERS, default=None,
                  help="jupyter (a kernel; default where nbclient and ipykernel import) or inline")
-  args = p.parse_args(argv)
+  return p.parse_args(argv)
+
+
+def main(argv=None) -> int:
+  args = parse_args(argv)
   paths = [pathlib.Path(n) for n in args.notebooks] or sorted(NOTEBOOK_DIR.glob("*.ipynb"))
   runner = args.runner or default_runner()
   for path in paths:

@@ -1,8 +1,9 @@
 """The GPU calls in benchmarks/device_calls/, dry-run on the CPU: each script runs under bash with
 ``python``, ``python3`` and ``nvidia-smi`` replaced by stubs that record their arguments, and every recorded
-command is checked as its program would check it first: the module or script exists, a module's argument
-parser (``ejax.train``, ``ejax.evaluate``, ``ejax.data.generate``) takes its flags, and the experiment and
-``--set`` / ``--base`` / ``--group`` / ``--run`` overrides build a config. A device machine comes
+command is checked as its program would check it first: the module or script exists, its argument parser
+(``parse_args``: ``ejax.train``, ``ejax.evaluate``, ``ejax.data.generate`` and the benchmark scripts the
+calls run) takes its flags, and the experiment and ``--set`` / ``--base`` / ``--group`` / ``--run``
+overrides build a config. A device machine comes
 seldom (benchmarks/RESULTS.md, "Not yet measured"), so a call must not be spent on a typo in a key.
 
 Besides each script's defaults, the calls RESULTS.md queues next run with their environment variables."""
@@ -18,6 +19,7 @@ import shlex
 import subprocess
 
 import pytest
+from conftest import benchmark_script
 
 from ejax import config
 
@@ -64,12 +66,9 @@ def _dry_run(tmp_path: pathlib.Path, script: str, env_vars: dict) -> tuple[subpr
 
 
 @functools.cache
-def _group_sweep():
-  """benchmarks/group_sweep.py as a module (its parse_scalars reads a group's variants)."""
-  spec = importlib.util.spec_from_file_location("group_sweep", REPO / "benchmarks" / "group_sweep.py")
-  module = importlib.util.module_from_spec(spec)
-  spec.loader.exec_module(module)
-  return module
+def _script(name: str):
+  """benchmarks/<name>.py as a module, imported once."""
+  return benchmark_script(name)
 
 
 def _value(argv: list[str], flag: str, default=None):
@@ -85,7 +84,7 @@ def _override_sets(argv: list[str]) -> list[list[str]]:
   for i, a in enumerate(argv):
     if a == "--group":
       _, overrides, scalars = argv[i + 1:i + 4]
-      firsts = [f"{k}={v[0]}" for k, v in _group_sweep().parse_scalars(scalars).items()]
+      firsts = [f"{k}={v[0]}" for k, v in _script("group_sweep").parse_scalars(scalars).items()]
       groups.append(shlex.split(overrides) + firsts)
     if a == "--run":
       groups.append(shlex.split(argv[i + 2]))
@@ -108,15 +107,16 @@ def test_device_call_runs_commands_that_exist_with_valid_configs(tmp_path, scrip
     if args[0] == "-m":
       target = args[1]
       assert importlib.util.find_spec(target) is not None, f"{script}: no module {target}"
-      module = importlib.import_module(target)
-      if hasattr(module, "parse_args"):  # ejax.train, ejax.evaluate, ejax.data.generate: their flags
-        try:
-          module.parse_args(args[2:])
-        except SystemExit:
-          pytest.fail(f"{script} {env_vars}: {target} refuses its arguments {args[2:]}"[:600])
+      module, flags = importlib.import_module(target), args[2:]
     else:
       target = args[0]
       assert (REPO / target).is_file(), f"{script}: no script {target}"
+      module, flags = _script(pathlib.Path(target).stem), args[1:]
+    if hasattr(module, "parse_args"):  # the program's own parser takes the flags
+      try:
+        module.parse_args(flags)
+      except SystemExit:
+        pytest.fail(f"{script} {env_vars}: {target} refuses its arguments {flags}"[:600])
     if target == "ejax.train" or "--set" in args or "--base" in args:  # builds a config from overrides
       exp = _value(args, "--exp", "pusht")
       for overrides in _override_sets(args):

@@ -2,7 +2,8 @@
 # installs the carried wheels (MuJoCo, MJX, ml-collections, tensorboardX, mcap and their small deps that
 # the image lacks; with .peerwhl/ also gym-pusht's stack) and puts the repo on the path.
 python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade --target /tmp/site \
-  $(ls .whl/*.whl 2>/dev/null || ls .whlmin/*.whl) $(ls .peerwhl/*.whl 2>/dev/null) || return 1
+  $(ls .whl/*.whl 2>/dev/null || ls .whlmin/*.whl 2>/dev/null || ls .whlsim/*.whl) $(ls .peerwhl/*.whl 2>/dev/null) \
+  || return 1
 export PYTHONPATH=/tmp/site:$PWD PYTHONUNBUFFERED=1
 # PushT demonstrations converted here (python -m ejax.data.convert ... --obs-keys img keypoint state):
 # the same arrays as the zarr (tested), which does not travel. Low-dim and image experiments:

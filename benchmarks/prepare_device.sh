@@ -5,16 +5,20 @@
 #   .peerwhl/ gym-pusht and its stack (pymunk, pygame, shapely, gymnasium; ~18 MiB) for the peer benchmark
 #   .whlmin/  .whl without the OpenGL wheels (PyOpenGL, glfw: only the arm tasks' video renderer needs them)
 #   .devlow/  the PushT demonstrations without frames (keypoint, state; ~4 MiB)
-# carry [".whlmin", ".peerwhl", ".devlow"] (~61 MiB) to train low-dim PushT and drive gym-pusht in one call.
+#   .whlsim/  .whlmin without lz4 and zstandard (~33 MiB): only writing an MCAP file needs them (mcap imports
+#             them optionally), and the calls beside gym-pusht record no episodes
 # A call may carry 64 MiB with the tree (~5 MiB): carry [".whlmin", ".devdata"] (~57 MiB) for training,
-# [".whl", ".peerwhl"] (~62 MiB) for benchmarks that need no demonstrations (latency, evaluation throughput,
-# the gym-pusht peer); [".whl", ".devdata"] no longer fits (2026-12-23). Idempotent.
+# [".whlmin", ".devlow"] for low-dim training, [".whlsim", ".peerwhl", ".devlow"] (~53 MiB) to train low-dim
+# PushT and drive gym-pusht in one call, [".whlsim", ".peerwhl"] for benchmarks that need no demonstrations
+# (latency, evaluation throughput, the gym-pusht peer). [".whl", ".devdata"] no longer fits (2026-12-23), nor
+# do [".whlmin", ".peerwhl", ".devlow"] and [".whl", ".peerwhl"] (2026-12-24: 66 and 68 MiB with the tree).
+# Idempotent.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY="${PYTHON:-.venv/bin/python}"
 ZARR="${EJAX_PUSHT_ZARR:-../shared/data/pusht/pusht_cchi_v7_replay.zarr}"
-for d in /.whl/ /.devdata/ /.peerwhl/ /.whlmin/ /.devlow/; do grep -qxF "$d" .git/info/exclude || echo "$d" >> .git/info/exclude; done
-mkdir -p .whl .devdata .peerwhl .whlmin .devlow
+for d in /.whl/ /.devdata/ /.peerwhl/ /.whlmin/ /.devlow/ /.whlsim/; do grep -qxF "$d" .git/info/exclude || echo "$d" >> .git/info/exclude; done
+mkdir -p .whl .devdata .peerwhl .whlmin .devlow .whlsim
 for pkg in mujoco==3.17.0 mujoco-mjx==3.17.0 ml_collections==1.1.0 tensorboardX==2.6.5 mcap==1.6.0 \
            trimesh==5.2.5 glfw==2.11.1 PyOpenGL==3.1.10 websockets==17.4 lz4==4.4.5 zstandard==0.26.0; do
   python3 -m pip download -q --no-deps --only-binary=:all: --python-version 3.12 --implementation cp \
@@ -31,7 +35,8 @@ done
   --obs-keys img keypoint state --no-progress
 for w in .whl/*.whl; do
   case "$(basename "$w")" in pyopengl-*|glfw-*) ;; *) ln -f "$w" .whlmin/ ;; esac
+  case "$(basename "$w")" in pyopengl-*|glfw-*|lz4-*|zstandard-*) ;; *) ln -f "$w" .whlsim/ ;; esac
 done
 [ -f .devlow/pusht_lowdim.hdf5 ] || "$PY" -m ejax.data.convert "$ZARR" .devlow/pusht_lowdim.hdf5 \
   --obs-keys keypoint state --no-progress
-du -sh .whl .devdata .peerwhl .whlmin .devlow
+du -sh .whl .devdata .peerwhl .whlmin .devlow .whlsim

@@ -57,8 +57,10 @@ def _dry_run(tmp_path: pathlib.Path, script: str, env_vars: dict) -> tuple[subpr
   (tmp_path / ".whlmin").mkdir()
   (tmp_path / ".whlmin" / "stub.whl").write_text("")
   log = tmp_path / "calls.log"
-  env = dict(os.environ, PATH=f"{bin_dir}:{os.environ['PATH']}", OUT=str(out), EJAX_STUB_LOG=str(log),
-             **env_vars)
+  # only what the scripts need: a knob exported in the caller's shell (SEED, ONLY, EXTRA...) must not change
+  # which call is checked
+  env = dict(PATH=f"{bin_dir}:{os.environ['PATH']}", HOME=os.environ.get("HOME", str(tmp_path)), OUT=str(out),
+             EJAX_STUB_LOG=str(log), **env_vars)
   proc = subprocess.run(["bash", str(CALLS / script), "abc1234"], cwd=tmp_path, env=env, capture_output=True,
                         text=True, timeout=60)
   lines = log.read_text().splitlines() if log.exists() else []

@@ -71,8 +71,8 @@ def robomimic_config(task: str, variant: str, actions: str = "delta") -> ml_coll
   cfg.eval.num_envs = 1000
   cfg.eval.max_steps = 400
   if variant == "large":
-    # PushT's backbone and optimiser (experiments/_base.py: 8 x 256, 3 x 512 head, batch 1024, lr 1e-4) for
-    # 1,000 epochs: a GPU config, the default until 2026-12-18, never trained on an arm task.
+    # PushT's backbone and the library's optimiser (experiments/_base.py: 8 x 256, 3 x 512 head, batch 1024,
+    # lr 1e-4) for 1,000 epochs: a GPU config, the default until 2026-12-18, never trained on an arm task.
     cfg.train.num_epochs = 1000
   else:
     # The policy benchmarks/RESULTS.md trained on a 2-core CPU (~30 min) and evaluated on 1,000 episodes of

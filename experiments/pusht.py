@@ -57,15 +57,20 @@ def get_config(variant: str = "default") -> ml_collections.ConfigDict:
   # pooled intervals disjoint; score 0.842 vs 0.829), and the 12,000-step run scores 0.888 / best-3 0.896
   # against alpha 1's 0.870 / 0.861 (H100 and H200, benchmarks/RESULTS.md "alpha 0.5"); alpha 0.25: 0.857
   cfg.loss.alpha = 0.5
-  cfg.train.num_epochs = 600
+  # lr 4e-4 (the library's 1e-4 is DP-T's at batch 256; we train at 1024) for 150 epochs = 3,000 steps instead
+  # of 1e-4 for 600: 0.889 (seeds 0.885, 0.892) against 1e-4's 0.839 at 3,000 steps, and the 600-epoch runs at
+  # 1e-4 scored 0.888 / 0.878, so the same score in a quarter of the steps; 4e-4 for 600 epochs peaks at
+  # 200 (0.891) and ends at 0.876 (H200, benchmarks/RESULTS.md "A higher learning rate")
+  cfg.optim.lr = 4e-4
+  cfg.train.num_epochs = 150
   cfg.train.steps_per_call = 10
   cfg.eval.enabled = True
   cfg.eval.env = "pusht"
   cfg.eval.num_envs = 1000
   cfg.eval.max_steps = 300
-  # every 50 epochs, as Diffusion Policy evaluates and checkpoints (rollout_every / checkpoint_every 50): the
-  # 600-epoch run's 11 periodic evaluations give the paper's protocol number, the mean of the best 3
-  cfg.eval.every_epochs = 50
+  # every 25 epochs (Diffusion Policy: every 50, in longer runs): the 150-epoch run's periodic evaluations at
+  # epochs 25-125 give the paper's protocol number, the mean of the best 3 (the final one is reported apart)
+  cfg.eval.every_epochs = 25
   if variant == "smoke":
     _base.smoke(cfg, num_steps=20)
     cfg.data.max_train_episodes = 4

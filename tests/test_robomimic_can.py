@@ -105,9 +105,10 @@ def test_default_config_is_the_policy_results_measured(exp, object_dim, num_para
   """Each arm task's default config builds the 1.97 M-parameter policy of RESULTS.md's runs (the
   parameter counts their report.json and group_sweep.json files record), at 8,000 steps of batch 64:
   Lift on 7-D deltas at noise 0, Can and Square on 10-D absolute goals at the trained noise 1; the `large`
-  variant keeps PushT's backbone and optimiser and the task's action space."""
+  variant keeps PushT's backbone, the library's optimiser and the task's action space."""
   from ejax import config
   from ejax.model import policy_net
+  from experiments import _base
   cfg = config.load(exp)
   absolute = cfg.data.action_key == "actions_abs"
   assert absolute == (exp in ("can", "square"))
@@ -121,9 +122,9 @@ def test_default_config_is_the_policy_results_measured(exp, object_dim, num_para
   assert cfg.eval.max_steps == 400 and cfg.eval.num_envs == 1000
   task = exp.split(":")[0]
   large, pusht = config.load(f"{task}:large"), config.load("pusht")
-  assert (large.model.width, large.model.depth, large.model.head_width, large.train.batch_size,
-          large.optim.lr) == (pusht.model.width, pusht.model.depth, pusht.model.head_width,
-                              pusht.train.batch_size, pusht.optim.lr)
+  assert (large.model.width, large.model.depth, large.model.head_width, large.train.batch_size) == (
+      pusht.model.width, pusht.model.depth, pusht.model.head_width, pusht.train.batch_size)
+  assert large.optim.lr == _base.base_config().optim.lr == 1e-4  # the library's, not PushT's 4e-4
   assert large.train.num_epochs == 1000 and large.train.num_steps == 0
   default = config.load(task)
   assert (large.data.action_key, large.eval.env, large.model.noise_scale) == (

@@ -209,7 +209,9 @@ def test_eval_every_epochs_resolves_to_steps_and_every_steps_wins():
   assert train.eval_every_steps(ev, steps_per_epoch=20) == 7
   ev.every_steps, ev.every_epochs = 0, 0.0
   assert train.eval_every_steps(ev, steps_per_epoch=20) == 0
-  assert config.load("pusht").eval.every_epochs == 50  # Diffusion Policy's rollout_every
+  pusht, image = config.load("pusht"), config.load("pusht_image")
+  assert (pusht.eval.every_epochs, pusht.train.num_epochs) == (25, 150)  # 5 periodic evaluations + the final
+  assert (image.eval.every_epochs, image.train.num_epochs) == (50, 300)  # Diffusion Policy's rollout_every
 
 
 def test_periodic_evaluations_run_on_schedule_and_give_the_protocol_number(tmp_path, pusht_zarr):

@@ -32,12 +32,14 @@ STUB = f"""#!/bin/bash
 # (script, environment): the defaults of every script, and the queued calls of RESULTS.md
 CASES = [(p.name, {}) for p in sorted(CALLS.glob("*.sh")) if p.name != "notebook_full.sh"] + [
     ("notebook_full.sh", {"NB": "ablation_alpha"}),
-    ("group_ablation.sh", {"ONLY": "base dpt prefix lr ema"}),
-    ("image_train.sh", {"BENCH": "0", "TRAIN_S": "235", "EVERY": "2075", "SEED": "1",
-                        "EXTRA": "--set train.num_epochs=150"}),
-    ("image_train.sh", {"BENCH": "0", "EXTRA": "--set train.batch_size=1024 --set train.num_epochs=400"}),
-    ("pusht_full.sh", {"SEED": "2", "DIAGNOSE": "0", "EVERY": "2000", "G_SEEDS": "3",
-                       "G_ARGS": "--est-group-s 230 --group s12000 'train.num_steps=12000' ''"}),
+    ("group_ablation.sh", {"ONLY": "prefix shared s12000", "SEEDS": "2 3"}),
+    ("image_train.sh", {"BENCH": "0", "TRAIN_S": "300", "EVERY": "2075",
+                        "EXTRA": "--set optim.lr=3e-4 --set train.num_epochs=150"}),
+    ("image_train.sh", {"BENCH": "0", "EXTRA": "--set train.batch_size=1024 --set train.num_epochs=400 "
+                                               "--set optim.lr=4e-4"}),
+    ("pusht_full.sh", {"SEED": "1", "DIAGNOSE": "0", "G_SEEDS": "2 3",
+                       "G_ARGS": "--est-group-s 115 --group defaults '' '' "
+                                 "--group ema '' 'ema.power=0.75,0.9'"}),
     ("pusht_full.sh", {"REPLAN": "1"}),
     ("latency_actor.sh", {"PARTS": "train"}),
 ]

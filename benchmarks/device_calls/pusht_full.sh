@@ -1,13 +1,15 @@
-# Issue 5's "must show": the full `python -m ejax.train --exp pusht` run at the defaults (600 epochs of the 180
-# mirrored training episodes = 12,000 steps at batch 1024, dropout 0.1, alpha 0.5; bf16), a 1,000-episode evaluation every
-# 50 epochs (the config's eval.every_epochs, 1,000 steps; EVERY=N: every N steps; 2,000 up to 2026-12-24) for the
-# paper's protocol number (the mean of the best 3) and a final one on 1,000 episodes, with the
+# Issue 5's "must show": the full `python -m ejax.train --exp pusht` run at the defaults (150 epochs of the 180
+# mirrored training episodes = 3,000 steps at batch 1024, lr 4e-4, dropout 0.1, alpha 0.5; bf16; 600 epochs at
+# lr 1e-4 up to 2026-12-24), a 1,000-episode evaluation every 25 epochs (the config's eval.every_epochs, 500
+# steps; EVERY=N: every N steps) for the paper's protocol number (the mean of the best 3) and a final one on
+# 1,000 episodes, with the
 # wall times of training and evaluation in report.json (SEED=N trains seed N: cfg.seed); then, on its final
 # checkpoint, `ejax.evaluate --diagnose` (per-episode table, map of the starts, videos of the 8 worst;
 # DIAGNOSE=0 skips it) and, with REPLAN=1 (run 2026-12-23: fresh noise at Ta 8 is best), the re-planning sweep
 # (`ejax.evaluate --replan-noise fresh held --action-steps 8 4`). Then, in what is left of the call, groups on
 # top of the defaults at 3,000 steps (benchmarks/group_sweep.py, seeds 0 and 1; compare with the defaults'
-# 0.842 at 23e754d, H100): the energy MLP at width 256 (hw256), DP-T's mask (dpt), the prefix mask (prefix).
+# 0.889 at 00f2ee8, H200: the lr group's 4e-4 row): DP-T's mask (dpt: 0.861 against 0.839 at lr 1e-4), lr 8e-4
+# (lr8e-4) and the energy MLP at width 256 (hw256).
 # CALL_S (default 575) is the call's length the groups' budget is sized to; TRAIN_S caps the run's training.
 # EXTRA adds flags to the full run (EXTRA="--set model.head_width=256"); G_SEEDS and G_ARGS (group_sweep's
 # --group / --est-group-s arguments, shell-quoted) replace the groups and their seeds.
@@ -33,8 +35,8 @@ fi
 # what is left of the call, less ~50 s for the groups' evaluation and the packing
 LEFT=$(( ${CALL_S:-575} - ($(date +%s) - T0) - 50 ))
 el "groups: $LEFT s of training budget"
-eval "set -- ${G_ARGS:---est-group-s 115 --group hw256 model.head_width=256 '' --group dpt model.attention=dpt '' \
-  --group prefix model.attention=prefix ''}"
+eval "set -- ${G_ARGS:---est-group-s 115 --group dpt model.attention=dpt '' --group lr8e-4 optim.lr=8e-4 '' \
+  --group hw256 model.head_width=256 ''}"
 [ $LEFT -gt 100 ] && python benchmarks/group_sweep.py --out runs/groups --seeds ${G_SEEDS:-0 1} --episodes 1000 \
   --budget-s $LEFT --base "$PUSHT_LOWDIM_HDF5 --set model.compute_dtype=bfloat16 --set train.num_steps=3000" "$@"
 el done

@@ -57,10 +57,10 @@ def get_config(variant: str = "default") -> ml_collections.ConfigDict:
   # pooled intervals disjoint; score 0.842 vs 0.829), and the 12,000-step run scores 0.888 / best-3 0.896
   # against alpha 1's 0.870 / 0.861 (H100 and H200, benchmarks/RESULTS.md "alpha 0.5"); alpha 0.25: 0.857
   cfg.loss.alpha = 0.5
-  # lr 4e-4 (the library's 1e-4 is DP-T's at batch 256; we train at 1024) for 150 epochs = 3,000 steps instead
-  # of 1e-4 for 600: 0.889 (seeds 0.885, 0.892) against 1e-4's 0.839 at 3,000 steps, and the 600-epoch runs at
-  # 1e-4 scored 0.888 / 0.878, so the same score in a quarter of the steps; 4e-4 for 600 epochs peaks at
-  # 200 (0.891) and ends at 0.876 (H200, benchmarks/RESULTS.md "A higher learning rate")
+  # lr 4e-4 (the library's 1e-4 is DP-T's at batch 256; we train at 1024) for 150 epochs = 3,000 steps
+  # instead of 1e-4 for 600: 0.889 (seeds 0.885, 0.892) against 1e-4's 0.839-0.850 at 3,000 steps; the
+  # 600-epoch runs at 1e-4 scored 0.888 / 0.878, so the same score in a quarter of the steps; 4e-4 for 600
+  # epochs peaks at 200 (0.891) and ends at 0.876 (H200, benchmarks/RESULTS.md "A higher learning rate")
   cfg.optim.lr = 4e-4
   cfg.train.num_epochs = 150
   cfg.train.steps_per_call = 10

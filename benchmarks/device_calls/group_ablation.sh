@@ -5,10 +5,10 @@
 # RESULTS.md "More dropout, then longer training"; dropout 0.03 / 0.2 scored 0.796 / 0.805)
 # and, since 2026-12-23, alpha 0.5 (success 0.285 vs 0.230 at 3,000 steps; the 12,000-step run 0.888 vs 0.870;
 # RESULTS.md "The energy score at alpha 0.5"; the 8-sample score changed nothing there) and, since 2026-12-24,
-# lr 4e-4 for 3,000 steps (0.889 against 1e-4's 0.839, H200; RESULTS.md "A higher learning rate").
+# lr 4e-4 for 3,000 steps (0.889 against 1e-4's 0.839-0.850, H200; RESULTS.md "A higher learning rate").
 # Every group trains 3,000 steps unless it says otherwise. Groups train in order until the budget (TRAIN_S) is
 # spent, so the most wanted come first:
-# - base: the defaults, the row the others compare with (2026-12-24: 0.889, success 0.428, H200; at lr 1e-4 0.839).
+# - base: the defaults, the row the others compare with (2026-12-24: 0.889, success 0.428, H200; lr 1e-4: 0.839-0.850).
 # - dpt: DP-T's flow of information (observations see each other, action t sees every observation and the
 #   actions <= t); the default causal mask differs only in the first observation not seeing the second.
 #   2026-12-24 at lr 1e-4: 0.861 against the base's 0.839 (both seeds above both base seeds).

@@ -87,13 +87,19 @@ def parse_args(argv=None) -> argparse.Namespace:
   return p.parse_args(argv)
 
 
+def split_args(args: argparse.Namespace) -> tuple[list[str], list[tuple[str, list[str], dict]]]:
+  """--base as a list of overrides, and each --group as (name, its overrides, its scalar variants)."""
+  base = [t for t in shlex.split(args.base) if t != "--set"]
+  groups = [(name, shlex.split(overrides), parse_scalars(scalars)) for name, overrides, scalars in args.group]
+  return base, groups
+
+
 def main(argv=None) -> int:
   started = report.git_commit()  # the commit this run started from
   args = parse_args(argv)
   out = pathlib.Path(args.out)
   out.mkdir(parents=True, exist_ok=True)
-  base = [t for t in shlex.split(args.base) if t != "--set"]
-  groups = [(name, shlex.split(overrides), parse_scalars(scalars)) for name, overrides, scalars in args.group]
+  base, groups = split_args(args)
   names = [name for name, _, _ in groups] + [name for name, _, _ in args.reeval]
   if len(set(names)) < len(names):
     raise SystemExit(f"--group names must differ: {names}")

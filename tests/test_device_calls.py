@@ -79,20 +79,19 @@ def _value(argv: list[str], flag: str, default=None):
   return argv[argv.index(flag) + 1] if flag in argv else default
 
 
-def _override_sets(argv: list[str]) -> list[list[str]]:
+def _override_sets(target: str, argv: list[str]) -> list[list[str]]:
   """The override lists the program builds configs from: its --set values, or --base plus each --group's
-  (or --run's) overrides, a group's scalar variants as their first values."""
+  overrides as group_sweep splits them (a group's scalar variants as their first values), or --base plus
+  each --run's (pusht_sweep)."""
+  if target == "benchmarks/group_sweep.py":
+    gs = _script("group_sweep")
+    base, groups = gs.split_args(gs.parse_args(argv))
+    return [base + overrides + [f"{k}={v[0]}" for k, v in scalars.items()]
+            for _, overrides, scalars in groups] or [base]
   base = [argv[i + 1] for i, a in enumerate(argv) if a == "--set"]
   base += [t for t in shlex.split(_value(argv, "--base", "")) if t != "--set"]
-  groups = []
-  for i, a in enumerate(argv):
-    if a == "--group":
-      _, overrides, scalars = argv[i + 1:i + 4]
-      firsts = [f"{k}={v[0]}" for k, v in _script("group_sweep").parse_scalars(scalars).items()]
-      groups.append(shlex.split(overrides) + firsts)
-    if a == "--run":
-      groups.append(shlex.split(argv[i + 2]))
-  return [base + g for g in groups] or [base]
+  runs = [shlex.split(argv[i + 2]) for i, a in enumerate(argv) if a == "--run"]
+  return [base + r for r in runs] or [base]
 
 
 @pytest.mark.parametrize("script,env_vars", CASES,
@@ -123,7 +122,7 @@ def test_device_call_runs_commands_that_exist_with_valid_configs(tmp_path, scrip
         pytest.fail(f"{script} {env_vars}: {target} refuses its arguments {flags}"[:600])
     if target == "ejax.train" or "--set" in args or "--base" in args:  # builds a config from overrides
       exp = _value(args, "--exp", "pusht")
-      for overrides in _override_sets(args):
+      for overrides in _override_sets(target, flags):
         try:
           config.apply_overrides(config.load(exp), overrides)
         except config.ConfigError as e:
@@ -134,6 +133,6 @@ def test_a_misspelt_key_in_a_queued_call_is_caught(tmp_path):
   """The check above fails on a bad key: the same dry run with one misspelt in EXTRA."""
   _, calls = _dry_run(tmp_path, "image_train.sh", {"BENCH": "0", "EXTRA": "--set train.num_epoch=150"})
   train = next(argv for argv in calls if argv[:3] == ["python", "-m", "ejax.train"])
-  (overrides,) = _override_sets(train[1:])
+  (overrides,) = _override_sets("ejax.train", train[3:])
   with pytest.raises(config.ConfigError, match="train.num_epoch"):
     config.apply_overrides(config.load(_value(train, "--exp")), overrides)

@@ -56,6 +56,8 @@ def base_config() -> ml_collections.ConfigDict:
   cfg.model.image_features = 64       # ResNet-18 output features per frame
   cfg.model.image_keypoints = 32      # spatial-softmax keypoints
   cfg.model.image_stages = ((64, 1), (128, 2), (256, 2), (512, 2))  # ResNet-18 (channels, stride)
+  cfg.model.image_conv_impl = "xla"   # xla | gemm: the convolutions as cuDNN's kernels or as one GEMM each
+  #   (same parameters; gemm keeps a batch-1 call inside XLA's CUDA graphs, ejax/model/resnet.py)
 
   cfg.loss = ml_collections.ConfigDict()
   cfg.loss.alpha = 1.0

@@ -4,6 +4,7 @@ spatial softmax as an expected position, crops."""
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from ejax.model import resnet
 
@@ -41,3 +42,30 @@ def test_crops():
   for b in range(2):  # each crop is a window of its own image
     windows = [img[b, y:y + 4, x:x + 4] for y in range(3) for x in range(3)]
     assert any(np.array_equal(crops[b], w) for w in windows)
+
+
+def test_gemm_convolution_is_xla_convolution_with_the_same_parameters():
+  """conv_impl="gemm" (each convolution one GEMM over gathered windows) computes what cuDNN's / XLA's
+  convolution does, on the parameters nn.Conv made: same tree, same initial values, same output (odd
+  sizes, so every stride-2 layer's last window touches the padding)."""
+  img = jax.random.uniform(jax.random.key(0), (3, 37, 41, 3))
+  xla = resnet.ResNet18(feature_dim=8, num_keypoints=4, stages=((8, 1), (16, 2)))
+  gemm = resnet.ResNet18(feature_dim=8, num_keypoints=4, stages=((8, 1), (16, 2)), conv_impl="gemm")
+  params = xla.init(jax.random.key(1), img)
+  params_gemm = gemm.init(jax.random.key(1), img)
+  assert jax.tree.structure(params) == jax.tree.structure(params_gemm)
+  jax.tree.map(np.testing.assert_array_equal, params, params_gemm)  # the same initialiser at each path
+  params = jax.tree.map(lambda p: p + 0.05 * jax.random.normal(jax.random.key(2), p.shape), params)
+  np.testing.assert_allclose(gemm.apply(params, img), xla.apply(params, img), atol=2e-5, rtol=1e-5)
+  for k, s, p in ((7, 2, 3), (3, 1, 1), (3, 2, 1), (1, 2, 0), (1, 1, 0)):  # every shape ResNet-18 uses
+    x = jax.random.normal(jax.random.key(k + s), (2, 11, 10, 5))
+    w = jax.random.normal(jax.random.key(7), (k, k, 5, 6))
+    want = jax.lax.conv_general_dilated(x, w, (s, s), [(p, p), (p, p)],
+                                        dimension_numbers=("NHWC", "HWIO", "NHWC"))
+    np.testing.assert_allclose(resnet.conv_gemm(x, w, s, p), want, atol=1e-4, rtol=1e-5)
+
+
+def test_unknown_conv_impl_names_the_valid_ones():
+  net = resnet.ResNet18(feature_dim=8, stages=((8, 1),), conv_impl="winograd")
+  with pytest.raises(ValueError, match=r"image_conv_impl 'winograd'; valid: \('xla', 'gemm'\)"):
+    net.init(jax.random.key(0), jnp.zeros((1, 16, 16, 3)))

@@ -35,6 +35,7 @@ class ImageEncoder(nn.Module):
   num_keypoints: int = 32
   stages: tuple = resnet.STAGES
   dtype: Any = jnp.float32
+  conv_impl: str = "xla"  # resnet.CONV_IMPLS
 
   @nn.compact
   def __call__(self, obs):
@@ -42,6 +43,6 @@ class ImageEncoder(nn.Module):
     b, t = img_BxTxHxWxC.shape[:2]
     frames = img_BxTxHxWxC.reshape((b * t,) + img_BxTxHxWxC.shape[2:])
     feat_BxTxF = resnet.ResNet18(self.feature_dim, self.num_keypoints, tuple(map(tuple, self.stages)),
-                                 self.dtype, name="resnet")(frames).reshape(b, t, -1)
+                                 self.dtype, self.conv_impl, name="resnet")(frames).reshape(b, t, -1)
     x = jnp.concatenate([feat_BxTxF.astype(self.dtype), obs["lowdim"].astype(self.dtype)], axis=-1)
     return nn.Dense(self.width, dtype=self.dtype, name="proj")(x)

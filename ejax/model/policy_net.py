@@ -63,6 +63,7 @@ class PolicyNet(nn.Module):
   image_features: int = 64     # ResNet output features per frame
   image_keypoints: int = 32    # spatial-softmax keypoints
   image_stages: tuple = resnet.STAGES
+  image_conv_impl: str = "xla"  # resnet.CONV_IMPLS: the ResNet's convolutions as cuDNN's or as GEMMs
 
   def setup(self):
     if self.head not in HEADS:
@@ -73,7 +74,7 @@ class PolicyNet(nn.Module):
       raise ValueError(f"unknown diffusion_denoiser {self.diffusion_denoiser!r}; valid: {DENOISERS}")
     if self.image_crop:
       self.encoder = encoders.ImageEncoder(self.width, self.image_features, self.image_keypoints,
-                                           self.image_stages, self.dtype)
+                                           self.image_stages, self.dtype, self.image_conv_impl)
     else:
       self.encoder = encoders.LowDimEncoder(self.width, tuple(self.encoder_hidden), self.dtype)
     init = nn.initializers.normal(0.02)
@@ -177,7 +178,8 @@ def build(model_cfg: ml_collections.ConfigDict, action_dim: int, obs_horizon: in
       image_crop=tuple(model_cfg.get("image_crop", ())),
       image_features=model_cfg.get("image_features", 64),
       image_keypoints=model_cfg.get("image_keypoints", 32),
-      image_stages=tuple(map(tuple, model_cfg.get("image_stages", resnet.STAGES))))
+      image_stages=tuple(map(tuple, model_cfg.get("image_stages", resnet.STAGES))),
+      image_conv_impl=model_cfg.get("image_conv_impl", "xla"))
 
 
 def draw_noise(net: PolicyNet, key: jax.Array, num_samples: int, batch: int, dist: str) -> jax.Array:

@@ -28,6 +28,12 @@ CPU chunks of ``EPISODE_CHUNK_CPU`` episodes each draw from their own key), but 
 floating point: a batch's matrix products and contact solves can round differently, and contacts grow the
 difference (``benchmarks/episode_layout.py``). To look at one episode of an evaluation, record it in that
 evaluation (``--diagnose``) rather than re-running its seed alone.
+
+Across processes on a GPU, XLA picks convolution and GEMM kernels by timing candidates as it compiles
+(autotuning), so two processes can round differently: an image checkpoint scored 0.8730 and 0.8769 in two
+fresh processes of one H100. ``--deterministic`` asks for XLA's deterministic kernels instead
+(``--xla_gpu_deterministic_ops=true``): the same checkpoint then scored 0.8657201528549194 in both
+(benchmarks/RESULTS.md). It is another set of kernels, so its score is not the default's.
 """
 
 from __future__ import annotations
@@ -35,6 +41,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
+import os
 import sys
 import time
 from collections.abc import Callable
@@ -304,6 +311,21 @@ def place(init_Nx5: np.ndarray, params, mesh: jax.sharding.Mesh):
   return init, jax.tree.map(on_mesh, params)
 
 
+DETERMINISTIC_FLAG = "--xla_gpu_deterministic_ops=true"
+
+
+def use_deterministic_kernels() -> None:
+  """Adds XLA's deterministic-kernels flag to ``XLA_FLAGS`` (fresh processes then repeat a GPU score to the
+  bit). XLA reads its flags when JAX starts a backend, so this must run before any array is made."""
+  from jax._src import xla_bridge
+  if xla_bridge.backends_are_initialized():
+    raise RuntimeError("use_deterministic_kernels() must run before JAX starts a backend (before any "
+                       f"array is made), else XLA never reads {DETERMINISTIC_FLAG}")
+  flags = os.environ.get("XLA_FLAGS", "")
+  if DETERMINISTIC_FLAG not in flags.split():
+    os.environ["XLA_FLAGS"] = f"{flags} {DETERMINISTIC_FLAG}".strip()
+
+
 def stack(params_list):
   return jax.tree.map(lambda *xs: jnp.stack(xs), *params_list)
 
@@ -334,6 +356,9 @@ def parse_args(argv):
                  help="where the first checkpoint fails (ejax.diagnose): per-episode CSV, a map of the "
                       "starts coloured by score, videos of the worst episodes")
   p.add_argument("--videos", type=int, default=8, help="with --diagnose: the N worst episodes as MP4")
+  p.add_argument("--deterministic", action="store_true",
+                 help=f"XLA's deterministic GPU kernels ({DETERMINISTIC_FLAG}): fresh processes repeat the "
+                      "score to the bit (autotuned kernels may not); a different score from the default's")
   args = p.parse_args(argv)
   if args.videos < 0:
     p.error(f"--videos takes a count >= 0, got {args.videos}")
@@ -362,6 +387,8 @@ def write_diagnosis(args, env, results: dict, trace: dict, episodes: int, k: int
 def main(argv=None) -> int:
   started = report.git_commit()  # the code the evaluation starts from; the tree may move while it runs
   args = parse_args(argv)
+  if args.deterministic:
+    use_deterministic_kernels()
   loaded = []
   for ckpt in args.ckpt:
     try:

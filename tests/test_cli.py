@@ -1,5 +1,6 @@
 """`python -m ejax.train`: the documented errors, each with the valid choices in its message."""
 
+import os
 import subprocess
 import sys
 
@@ -47,3 +48,21 @@ def test_module_entry_point_runs(tmp_path):
   bad = subprocess.run([sys.executable, "-m", "ejax.train", "--exp", "nosuch"], capture_output=True,
                        text=True)
   assert bad.returncode == 2 and "valid experiments" in bad.stderr
+
+
+def test_evaluate_deterministic_adds_the_xla_flag_once_before_the_backend_starts():
+  """``python -m ejax.evaluate --deterministic``: the flag reaches XLA_FLAGS beside the user's own, once,
+  XLA accepts it (an array is made afterwards), and once a backend runs it raises instead of doing nothing."""
+  from ejax import evaluate
+  code = ("import os; from ejax import evaluate; evaluate.use_deterministic_kernels(); "
+          "evaluate.use_deterministic_kernels(); import jax.numpy as jnp; "
+          "assert float(jnp.ones(3).sum()) == 3; print(os.environ['XLA_FLAGS'])")
+  env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=1"}
+  out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True)
+  assert out.stdout.splitlines()[-1].split() == ["--xla_force_host_platform_device_count=1",
+                                                 evaluate.DETERMINISTIC_FLAG]
+  import jax.numpy as jnp
+  jnp.zeros(1).block_until_ready()  # this process's backend is running
+  with pytest.raises(RuntimeError, match="before JAX starts a backend"):
+    evaluate.use_deterministic_kernels()
+  assert evaluate.parse_args(["--ckpt", "r", "--deterministic"]).deterministic

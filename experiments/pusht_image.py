@@ -43,11 +43,11 @@ def get_config(variant: str = "default") -> ml_collections.ConfigDict:
     cfg.eval.record_episodes = 1
     return cfg
   cfg.train.batch_size = 256            # DP: 64; the frames' gather and the ResNet dominate a step
-  cfg.train.num_epochs = 300
-  # the image run was measured at the library's lr 1e-4, every 50 epochs (0.830 at 300 epochs, best 3 0.845;
-  # a cosine ended at 150 epochs scored 0.807, H200, benchmarks/RESULTS.md); the low-dim run's 4e-4 at batch
-  # 1024 is not measured here (batch 256)
-  cfg.optim.lr = 1e-4
-  cfg.eval.every_epochs = 50
+  # lr 3e-4 for 150 epochs (12,450 steps), evaluated every 25: 0.873 (95% CI 0.857-0.889) at its end, best 3
+  # 0.869, on an H100 (0d59397); lr 1e-4 for 300 epochs scored 0.830 (best 3 0.845) and for 150 epochs 0.807
+  # (H200, benchmarks/RESULTS.md "Image-based PushT at lr 3e-4")
+  cfg.train.num_epochs = 150
+  cfg.optim.lr = 3e-4
+  cfg.eval.every_epochs = 25
   cfg.eval.num_envs = 1000
   return cfg

@@ -202,7 +202,7 @@ def test_rbg_keys_draw_dropout_and_noise_from_the_rng_bit_generator_and_still_le
 def test_eval_every_epochs_resolves_to_steps_and_every_steps_wins():
   ev = ml_collections.ConfigDict({"every_steps": 0, "every_epochs": 50.0})
   assert train.eval_every_steps(ev, steps_per_epoch=20) == 1000  # --exp pusht: 20 steps an epoch
-  assert train.eval_every_steps(ev, steps_per_epoch=83) == 4150  # pusht_image at batch 256
+  assert train.eval_every_steps(ev, steps_per_epoch=83) == 4150  # 50 epochs of pusht_image at batch 256
   ev.every_epochs = 0.01
   assert train.eval_every_steps(ev, steps_per_epoch=20) == 1  # never 0 while asked for
   ev.every_steps = 7
@@ -211,7 +211,7 @@ def test_eval_every_epochs_resolves_to_steps_and_every_steps_wins():
   assert train.eval_every_steps(ev, steps_per_epoch=20) == 0
   pusht, image = config.load("pusht"), config.load("pusht_image")
   assert (pusht.eval.every_epochs, pusht.train.num_epochs) == (25, 150)  # 6 periodic evals, the last at 150
-  assert (image.eval.every_epochs, image.train.num_epochs) == (50, 300)  # Diffusion Policy's rollout_every
+  assert (image.eval.every_epochs, image.train.num_epochs) == (25, 150)  # the same, 83 steps an epoch
 
 
 def test_periodic_evaluations_run_on_schedule_and_give_the_protocol_number(tmp_path, pusht_zarr):

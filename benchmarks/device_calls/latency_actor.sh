@@ -34,6 +34,13 @@ for impl in pallas flax; do
   XLA_FLAGS="--xla_gpu_enable_command_buffer=" python benchmarks/latency.py --heads energy --dtypes bfloat16 \
     --set model.attention_impl=$impl --variants actor_const --calls 1000 --out $R/latency_${impl}_nocb.json
 done
+el "latency pallas, its Triton launches let into the CUDA graphs: jaxlib emits them as the FFI custom call \
+  triton_kernel_call_ffi, and XLA records a custom call into a command buffer only where its handler says it \
+  may or its target is named by this flag (command_buffer_scheduling.cc); 56 ops a call took 237 us of kernels \
+  but 0.543 ms on an H100, as if each Triton launch broke the graph"
+XLA_FLAGS="--legacy_command_buffer_custom_call_targets=triton_kernel_call_ffi" python benchmarks/latency.py \
+  --heads energy --dtypes bfloat16 --set model.attention_impl=pallas --variants actor_const --calls 1000 \
+  --out $R/latency_pallas_in_graphs.json
 for knobs in "8 64 128" "8 16 128" "8 32 256" "8 32 64"; do  # layers: warps, column block, MLP chunk
   set -- $knobs                                               # (default 8, 32, 128)
   EJAX_PALLAS_WARPS=$1 EJAX_PALLAS_COLS=$2 EJAX_PALLAS_MLP_CHUNK=$3 python benchmarks/latency.py --heads energy \

@@ -419,11 +419,17 @@ def parse_args(argv):
   p.add_argument("--workdir", default=None, help="run directory (default runs/<exp>-<variant>)")
   p.add_argument("--resume", action="store_true", help="continue from the latest checkpoint in --workdir")
   p.add_argument("--no-progress", action="store_true", help="no progress bar")
+  p.add_argument("--deterministic", action="store_true",
+                 help="XLA's deterministic GPU kernels (as python -m ejax.evaluate --deterministic), for "
+                      "the training and its evaluations; the speed it costs is not measured")
   return p.parse_args(argv)
 
 
 def main(argv=None) -> int:
   args = parse_args(argv)
+  if args.deterministic:
+    from ejax import evaluate
+    evaluate.use_deterministic_kernels()
   try:
     sharding.initialize_distributed()
     cfg = config.apply_overrides(config.load(args.exp), args.overrides)

@@ -50,7 +50,7 @@ def test_module_entry_point_runs(tmp_path):
   assert bad.returncode == 2 and "valid experiments" in bad.stderr
 
 
-def test_evaluate_deterministic_adds_the_xla_flag_once_before_the_backend_starts():
+def test_evaluate_deterministic_adds_the_xla_flag_once_before_the_backend_starts(tmp_path):
   """``python -m ejax.evaluate --deterministic``: the flag reaches XLA_FLAGS beside the user's own, once,
   XLA accepts it (an array is made afterwards), and once a backend runs it raises instead of doing nothing."""
   from ejax import evaluate
@@ -66,3 +66,5 @@ def test_evaluate_deterministic_adds_the_xla_flag_once_before_the_backend_starts
   with pytest.raises(RuntimeError, match="before JAX starts a backend"):
     evaluate.use_deterministic_kernels()
   assert evaluate.parse_args(["--ckpt", "r", "--deterministic"]).deterministic
+  with pytest.raises(RuntimeError, match="before JAX starts a backend"):  # ejax.train's flag: the same helper
+    train.main(["--exp", "bimodal:smoke", "--deterministic", "--workdir", str(tmp_path)])

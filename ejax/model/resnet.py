@@ -13,7 +13,8 @@ How each convolution is computed is a choice with the same parameters (``conv_im
 output pixel's window into one row (shifted, strided slices of the padded input: one fusion) and multiplies
 by the kernel reshaped to (kh * kw * C_in, C_out), i.e. one GEMM per convolution. On a GPU the GEMMs and
 fusions join XLA's CUDA graphs (command buffers), while a cuDNN convolution is not a command-buffer command
-and splits the graph around itself, which a batch-1 call pays for in host launches.
+and splits the graph around itself; what that costs a batch-1 call is what ``latency_actor.sh``'s
+``image_gemm`` part measures (benchmarks/RESULTS.md).
 """
 
 from __future__ import annotations

@@ -38,7 +38,7 @@ def conv_gemm(x_BxHxWxC: jax.Array, kernel_KhxKwxCxO: jax.Array, stride: int, pa
   wo = (x.shape[2] - kw) // stride + 1
   windows = [x[:, i:i + stride * (ho - 1) + 1:stride, j:j + stride * (wo - 1) + 1:stride, :]
              for i in range(kh) for j in range(kw)]  # the kernel's taps, in its (kh, kw) order
-  cols_BxHoxWoxKC = jnp.concatenate(windows, axis=-1) if len(windows) > 1 else windows[0]
+  cols_BxHoxWoxKC = jnp.concatenate(windows, axis=-1)  # a 1x1 kernel's one window: XLA drops the concat
   return jnp.dot(cols_BxHoxWoxKC, kernel_KhxKwxCxO.reshape(kh * kw * c, o))
 
 

@@ -65,6 +65,28 @@ def test_gemm_convolution_is_xla_convolution_with_the_same_parameters():
     np.testing.assert_allclose(resnet.conv_gemm(x, w, s, p), want, atol=1e-4, rtol=1e-5)
 
 
+def test_gemm_convolution_trains_like_xla_convolution():
+  """The gradient through conv_impl="gemm" (its windows behind an optimisation barrier, which keeps XLA:GPU
+  from fusing the gather into a Triton GEMM it cannot compile) is the convolution's gradient."""
+  x = jax.random.normal(jax.random.key(0), (2, 11, 10, 5))
+  w = jax.random.normal(jax.random.key(1), (3, 3, 5, 6))
+
+  def loss(conv_fn, x, w):
+    return jnp.sum(jnp.sin(conv_fn(x, w)))
+
+  def xla_conv(x, w):
+    return jax.lax.conv_general_dilated(x, w, (2, 2), [(1, 1), (1, 1)],
+                                        dimension_numbers=("NHWC", "HWIO", "NHWC"))
+
+  want = jax.grad(lambda x, w: loss(xla_conv, x, w), argnums=(0, 1))(x, w)
+  got = jax.grad(lambda x, w: loss(lambda a, b: resnet.conv_gemm(a, b, 2, 1), x, w), argnums=(0, 1))(x, w)
+  for g, e in zip(got, want):
+    np.testing.assert_allclose(g, e, atol=1e-4, rtol=1e-5)
+  # the barrier is in the compiled program, between the gathered windows and the GEMM
+  hlo = jax.jit(lambda x, w: resnet.conv_gemm(x, w, 2, 1)).lower(x, w).as_text()
+  assert "optimization_barrier" in hlo
+
+
 def test_unknown_conv_impl_names_the_valid_ones():
   net = resnet.ResNet18(feature_dim=8, stages=((8, 1),), conv_impl="winograd")
   with pytest.raises(ValueError, match=r"image_conv_impl 'winograd'; valid: \('xla', 'gemm'\)"):

@@ -39,6 +39,12 @@ def conv_gemm(x_BxHxWxC: jax.Array, kernel_KhxKwxCxO: jax.Array, stride: int, pa
   windows = [x[:, i:i + stride * (ho - 1) + 1:stride, j:j + stride * (wo - 1) + 1:stride, :]
              for i in range(kh) for j in range(kw)]  # the kernel's taps, in its (kh, kw) order
   cols_BxHoxWoxKC = jnp.concatenate(windows, axis=-1)  # a 1x1 kernel's one window: XLA drops the concat
+  # The windows are materialised before the GEMM: XLA:GPU otherwise fuses these strided slices and their
+  # concatenate into a Triton GEMM and aborts compiling it (H100, 2026-12-24: triton_tiling_propagation.cc
+  # "Check failed: subdim_size_accumulator == dim_size (121 vs. 21)", the 21 -> 11 stride-2 layer; with
+  # --xla_gpu_enable_triton_gemm=false the same model compiled and ran). The barrier keeps the gather
+  # out of the GEMM's fusion; it changes no value.
+  cols_BxHoxWoxKC = jax.lax.optimization_barrier(cols_BxHoxWoxKC)
   return jnp.dot(cols_BxHoxWoxKC, kernel_KhxKwxCxO.reshape(kh * kw * c, o))
 
 

@@ -166,7 +166,7 @@ def hlo_op_names(hlo_text: str) -> dict[str, list[str]]:
 # op_name parts that are transformations or control flow, not the model's modules
 _WRAPPERS = ("jit(", "jvp(", "transpose(", "vmap(", "pjit(", "remat(", "checkpoint(", "custom_jvp",
              "custom_vjp")
-_CONTROL = {"while", "body", "cond", "closed_call", "branch", "scan", "core_call"}
+_CONTROL = {"while", "body", "cond", "closed_call", "eval_jaxpr", "branch", "scan", "core_call"}
 _RNG = ("threefry", "uniform", "bernoulli", "random", "shuffle", "normal", "rbg", "_split", "fold_in")
 
 

@@ -119,6 +119,9 @@ def test_scope_of_keeps_the_module_path_and_marks_gradients_and_random_bits():
   assert profiling.scope_of("jit(step)/jvp(Net)/Net.encode/block0/Dropout_0/jit(_bernoulli)/jit(_uniform)/"
                             "shift_right_logical") == "Net.encode/block*/Dropout_* [rng]"
   assert profiling.scope_of("jit(run)/while/body/closed_call/mul") == "(outside modules)"
+  # the GPU machine's jax names a scan's body eval_jaxpr where this one says closed_call (2026-12-24)
+  assert profiling.scope_of("jit(run)/while/body/eval_jaxpr/jvp(PolicyNet)/PolicyNet.encode/backbone/"
+                            "block0/attn/div") == "PolicyNet.encode/backbone/block*/attn"
   assert profiling.scope_of("jit(call)/PolicyNet/PolicyNet.decode/action_head/input/dot_general") == (
       "PolicyNet.decode/action_head/input")
 

@@ -50,8 +50,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ejax import config, report, sharding
 from ejax import policy as policy_lib
-from ejax import report, sharding
 
 # (params, obs_hist_NxTxO, key) -> (N, Ta, A) actions to execute, env units
 ActFn = Callable[[object, jax.Array, jax.Array], jax.Array]
@@ -356,6 +356,9 @@ def parse_args(argv):
                  help="where the first checkpoint fails (ejax.diagnose): per-episode CSV, a map of the "
                       "starts coloured by score, videos of the worst episodes")
   p.add_argument("--videos", type=int, default=8, help="with --diagnose: the N worst episodes as MP4")
+  p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                 help="compute the checkpoint's network another way, its parameters unchanged (repeatable; "
+                      f"keys: {', '.join(policy_lib.COMPUTE_KEYS)}), e.g. model.image_conv_impl=gemm")
   p.add_argument("--deterministic", action="store_true",
                  help=f"XLA's deterministic GPU kernels ({DETERMINISTIC_FLAG}): fresh processes repeat the "
                       "score to the bit (autotuned kernels may not); a different score from the default's")
@@ -392,8 +395,8 @@ def main(argv=None) -> int:
   loaded = []
   for ckpt in args.ckpt:
     try:
-      loaded.append(policy_lib.load(ckpt, args.step))
-    except FileNotFoundError as e:
+      loaded.append(policy_lib.load(ckpt, args.step, compute=tuple(args.set)))
+    except (FileNotFoundError, config.ConfigError) as e:
       print(f"error: {e}", file=sys.stderr)
       return 2
   pol, _, record = loaded[0]

@@ -20,9 +20,9 @@ import jax.numpy as jnp
 import ml_collections
 import orbax.checkpoint as ocp
 
-from ejax import checkpoint
+from ejax import checkpoint, config
 from ejax.data import normalize, obs_spec
-from ejax.model import policy_net
+from ejax.model import policy_net, resnet, transformer
 
 
 @dataclasses.dataclass(frozen=True)
@@ -108,11 +108,39 @@ def untrained(cfg: ml_collections.ConfigDict, env, key: jax.Array) -> tuple[Poli
   return pol, policy_net.init_params(pol.net, key, obs_dim)
 
 
-def load(workdir: str | pathlib.Path, step: int | None = None, use_ema: bool | None = None
-         ) -> tuple[Policy, dict, dict]:
-  """Rebuild (policy, params, record) from a run directory's checkpoint alone."""
+# config keys that choose how a network is computed, never which parameters it has (each choice tested equal
+# on the same parameters) -> their values: a checkpoint may be evaluated or served under any of them
+COMPUTE_CHOICES = {"model.attention_impl": transformer.ATTENTION_IMPLS,
+                   "model.image_conv_impl": resnet.CONV_IMPLS, "model.compute_dtype": ("float32", "bfloat16")}
+COMPUTE_KEYS = tuple(COMPUTE_CHOICES)
+
+
+def with_compute(cfg: ml_collections.ConfigDict, overrides) -> ml_collections.ConfigDict:
+  """A copy of a checkpoint's ``cfg`` with ``key=value`` overrides of COMPUTE_KEYS only (a key the saving
+  run's config predates is added); any other key or value raises ``config.ConfigError``: another key would
+  change the architecture the saved parameters belong to."""
+  cfg = ml_collections.ConfigDict(cfg.to_dict())
+  for item in overrides:
+    key = item.partition("=")[0]
+    if key not in COMPUTE_KEYS:
+      raise config.ConfigError(f"--set {item}: a checkpoint's network may only be computed differently, "
+                               f"not changed; keys: {', '.join(COMPUTE_KEYS)}")
+    value = item.partition("=")[2]
+    if value not in COMPUTE_CHOICES[key]:
+      raise config.ConfigError(f"--set {item}: {key} takes one of {', '.join(COMPUTE_CHOICES[key])}")
+    section, leaf = key.split(".")
+    if leaf not in cfg[section]:
+      cfg[section][leaf] = ""  # a string field the saving run's config predates
+  return config.apply_overrides(cfg, overrides)
+
+
+def load(workdir: str | pathlib.Path, step: int | None = None, use_ema: bool | None = None,
+         compute: tuple[str, ...] = ()) -> tuple[Policy, dict, dict]:
+  """Rebuild (policy, params, record) from a run directory's checkpoint alone; ``compute``: ``key=value``
+  overrides of COMPUTE_KEYS (``with_compute``), e.g. ``model.image_conv_impl=gemm``. The record keeps the
+  saving run's config."""
   step, record = checkpoint.restore_record(workdir, step)
-  cfg = ml_collections.ConfigDict(record["config"])
+  cfg = with_compute(ml_collections.ConfigDict(record["config"]), compute)
   pol = from_config(cfg, normalize.from_json(record["stats"]), record["action_dim"])
   mgr = checkpoint.manager(workdir)
   target = checkpoint.one_device_target(mgr, step)  # restores on any device count, whatever wrote it

@@ -189,8 +189,8 @@ def test_evaluate_cli_builds_one_graph_per_samples_and_action_steps(trained, mon
   real_load = evaluate.policy_lib.load
 
   def load_set_to(scale):
-    def load(*args):
-      pol, params, record = real_load(*args)
+    def load(*args, **kwargs):
+      pol, params, record = real_load(*args, **kwargs)
       return dataclasses.replace(pol, noise_scale=scale), params, record
     return load
 

@@ -76,3 +76,25 @@ def test_checkpoint_rebuilds_the_image_policy(trained):
   assert chunk.shape == (1, 2, cfg.data.horizon, 2) and bool(jnp.isfinite(chunk).all())
   with pytest.raises(KeyError, match="pixels"):
     pol.obs_vector({"state": state.obs["state"], "agent_pos": state.obs["agent_pos"]})
+
+
+def test_checkpoint_runs_with_its_convolutions_as_gemms(trained, capsys):
+  """``policy.load(..., compute=...)`` / ``ejax.evaluate --set``: the checkpoint's network computed another
+  way (here the ResNet's convolutions as GEMMs, the batch-1 latency's fast path) is the same function of
+  the same parameters; a key that would change the architecture, or an unknown value, is refused."""
+  cfg, _, _, workdir = trained
+  pol, params, rec = policy.load(workdir)
+  pol_g, params_g, rec_g = policy.load(workdir, compute=("model.image_conv_impl=gemm",))
+  assert (pol.net.image_conv_impl, pol_g.net.image_conv_impl) == ("xla", "gemm")
+  assert rec_g["config"]["model"]["image_conv_impl"] == "xla"  # the record keeps the saving run's config
+  jax.tree.map(np.testing.assert_array_equal, params, params_g)
+  env = evaluate.make_env(cfg)
+  state = jax.jit(jax.vmap(env.reset_to))(jnp.asarray(evaluate.initial_states(2)))
+  hist = jax.tree.map(lambda x: jnp.repeat(x[:, None], 2, axis=1), pol.obs_vector(state.obs))
+  want = jax.jit(pol.sample_chunk)(params, hist, jax.random.key(0))
+  np.testing.assert_allclose(jax.jit(pol_g.sample_chunk)(params, hist, jax.random.key(0)), want,
+                             atol=1e-4, rtol=1e-4)
+  with pytest.raises(config.ConfigError, match="only be computed differently"):
+    policy.load(workdir, compute=("model.num_heads=2",))
+  assert evaluate.main(["--ckpt", str(workdir), "--set", "model.image_conv_impl=winograd"]) == 2
+  assert "model.image_conv_impl takes one of xla, gemm" in capsys.readouterr().err

@@ -84,14 +84,19 @@ python benchmarks/latency.py --exp pusht_image --heads energy --dtypes bfloat16 
 fi
 if want image_gemm; then
 el "latency image, the ResNet's convolutions as GEMMs (cuDNN's convolutions are not CUDA-graph commands: each \
-  splits the call's graph, and the 2026-12-24 profile showed ~26 long host waits a call)"
-python benchmarks/latency.py --exp pusht_image --heads energy --dtypes bfloat16 --variants jit actor_const \
-  --set model.image_conv_impl=gemm --calls 300 --out $R/latency_image_gemm.json
+  splits the call's graph). 2026-12-24, H100, 300 calls: XLA's Triton GEMM aborted on the gathered windows \
+  (an optimisation barrier, b6736b1, is meant to avoid it); with --xla_gpu_enable_triton_gemm=false gemm ran 1.001 ms, \
+  0.881 with cuDNN attention. Now: 1,000 calls, the same machine's cuDNN-convolution rows beside them"
+NT="--xla_gpu_enable_triton_gemm=false"
+for row in "xla flax" "xla cudnn" "gemm flax" "gemm cudnn" "gemm cudnn $NT" "xla cudnn $NT"; do
+  set -- $row; tag=image_conv_$1_attn_$2${3:+_notriton}
+  XLA_FLAGS="$3" python benchmarks/latency.py --exp pusht_image --heads energy --dtypes bfloat16 \
+    --variants actor_const --set model.image_conv_impl=$1 --set model.attention_impl=$2 --calls 1000 \
+    --out $R/latency_$tag.json
+done
 XLA_FLAGS=$PROF_CB python benchmarks/latency.py --exp pusht_image --heads energy --dtypes bfloat16 \
   --variants actor_const --set model.image_conv_impl=gemm --set model.attention_impl=cudnn --calls 300 \
-  --profile $R/prof_image_gemm --out $R/latency_image_gemm_cudnn.json
-XLA_FLAGS=$PROF_CB python benchmarks/latency.py --exp pusht_image --heads energy --dtypes bfloat16 \
-  --variants actor_const --calls 300 --profile $R/prof_image_xla_cb --out $R/latency_image_xla_cb.json
+  --profile $R/prof_image_gemm --out $R/latency_image_gemm_cudnn_profiled.json
 fi
 if want train; then
 DATA=$PUSHT_LOWDIM_ANY

@@ -35,7 +35,7 @@ CASES = [(p.name, {}) for p in sorted(CALLS.glob("*.sh")) if p.name != "notebook
     ("group_ablation.sh", {"ONLY": "prefix shared s12000", "SEEDS": "2 3"}),
     ("image_train.sh", {"BENCH": "0", "TRAIN_S": "300", "EVERY": "2075",
                         "EXTRA": "--set optim.lr=3e-4 --set train.num_epochs=150"}),
-    ("image_train.sh", {"BENCH": "0", "TRAIN_S": "330", "SEED": "1"}),
+    ("image_train.sh", {"BENCH": "0", "TRAIN_S": "330", "SEED": "1", "FAST_EVAL": "1"}),
     ("image_train.sh", {"BENCH": "0", "EXTRA": "--set train.batch_size=1024 --set train.num_epochs=400 "
                                                "--set optim.lr=4e-4"}),
     ("pusht_full.sh", {"SEED": "1", "DIAGNOSE": "0", "G_SEEDS": "2 3",

@@ -189,8 +189,10 @@ def scope_of(op_name: str, depth: int = 4) -> str:
 def by_scope(path: str | pathlib.Path, hlo_text: str, depth: int = 4, k: int = 25) -> list[dict]:
   """The device time of a trace per model scope: each device event's instruction (``args.hlo_op``) is
   looked up in the compiled module's text and its whole time goes to the scope most of its op_names share
-  (``scope_of``). Rows {scope, total_us, count, share}, the ``k`` largest; events whose instruction is not
-  in the text (none named, or another module's) are summed as "(unattributed)". Where the trace names the
+  (``scope_of``); an event that names no instruction of the text is looked up by its kernel's name (a
+  fusion's kernel is its instruction's name with ``_`` for ``.``). Rows {scope, total_us, count, share}, the
+  ``k`` largest; events found neither way (a cuBLAS kernel, a memcpy, another module's) are summed as
+  "(unattributed)". Where the trace names the
   text's module (``args.hlo_module``, as XLA's GPU events do), an event of another module counts as
   another module's even if its instruction's name (``fusion.3``) is also in the text."""
   _, complete, device = _events(path)
@@ -202,7 +204,11 @@ def by_scope(path: str | pathlib.Path, hlo_text: str, depth: int = 4, k: int = 2
   for e in chosen:
     args = e.get("args", {})
     # an event of another module is not the text's instruction of the same name
-    instr = args.get("hlo_op", "") if not named or args.get("hlo_module") == module else ""
+    instr = args.get("hlo_op", "") if not named or args.get("hlo_module") == module else None
+    if instr is not None and instr not in ops:  # no instruction named: the kernel's own name, as XLA:GPU
+      kernel = e.get("name", "")                # names a fusion's kernel (loop_fusion.3 -> loop_fusion_3)
+      instr = next((n for n in (re.sub(r"_(\d+)$", r".\1", kernel), kernel) if n in ops), instr)
+    instr = instr or ""
     if instr not in label_of:
       labels = collections.Counter(scope_of(n, depth) for n in ops.get(instr, []))
       label_of[instr] = labels.most_common(1)[0][0] if labels else "(unattributed)"

@@ -144,6 +144,21 @@ def test_by_scope_sums_each_kernel_into_the_scope_most_of_its_ops_share(tmp_path
   assert sum(r["share"] for r in rows) == pytest.approx(1.0)
 
 
+def test_by_scope_finds_a_kernel_that_names_no_instruction_by_its_own_name(tmp_path):
+  """A GPU event without ``hlo_op`` (or naming none of the text's) is its fusion's kernel: loop_fusion_3 is
+  instruction loop_fusion.3; a cuBLAS kernel's name is no instruction's and stays unattributed."""
+  events = [{"ph": "M", "name": "process_name", "pid": 2, "args": {"name": "/device:GPU:0"}},
+            {"ph": "X", "pid": 2, "name": "loop_fusion_3", "ts": 0, "dur": 30, "args": {}},
+            {"ph": "X", "pid": 2, "name": "input_fusion_5", "ts": 40, "dur": 20,
+             "args": {"hlo_op": "command_buffer.1"}},
+            {"ph": "X", "pid": 2, "name": "nvjet_sm90_tst_128x128_64x6", "ts": 70, "dur": 60, "args": {}}]
+  path = tmp_path / "t.trace.json.gz"
+  with gzip.open(path, "wt") as f:
+    json.dump({"traceEvents": events}, f)
+  assert [(r["scope"], r["total_us"]) for r in profiling.by_scope(path, HLO)] == [
+      ("(unattributed)", 60.0), ("Net.encode/block*/mlp", 50.0)]
+
+
 def test_by_scope_leaves_another_modules_kernels_of_the_same_name_unattributed(tmp_path):
   ev = lambda op, module, dur: {"ph": "X", "pid": 2, "name": op, "ts": 0, "dur": dur,  # noqa: E731
                                 "args": {"hlo_op": op, "hlo_module": module}}

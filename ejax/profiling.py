@@ -192,9 +192,9 @@ def by_scope(path: str | pathlib.Path, hlo_text: str, depth: int = 4, k: int = 2
   (``scope_of``); an event that names no instruction of the text is looked up by its kernel's name (a
   fusion's kernel is its instruction's name with ``_`` for ``.``). Rows {scope, total_us, count, share}, the
   ``k`` largest; events found neither way (a cuBLAS kernel, a memcpy, another module's) are summed as
-  "(unattributed)". Where the trace names the
-  text's module (``args.hlo_module``, as XLA's GPU events do), an event of another module counts as
-  another module's even if its instruction's name (``fusion.3``) is also in the text."""
+  "(unattributed)". Where the trace names the text's module (``args.hlo_module``, as XLA's GPU events do),
+  an event of another module counts as another module's even if its instruction's name (``fusion.3``) is
+  also in the text."""
   _, complete, device = _events(path)
   ops = hlo_op_names(hlo_text)
   module = m.group(1) if (m := _MODULE.match(hlo_text)) else None

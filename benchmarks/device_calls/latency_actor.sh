@@ -69,9 +69,16 @@ for impl in cudnn xla; do
 done
 fi
 if want triton; then
-el latency triton gemms
+el "latency triton gemms: every GEMM a Triton fusion, and none (cuBLAS for every dot: 2026-12-24 that path ran \
+  the image call at 0.881 ms), beside the same machine's defaults"
 XLA_FLAGS="--xla_gpu_triton_gemm_any=true" python benchmarks/latency.py --heads energy --dtypes bfloat16 \
   --set model.attention_impl=cudnn --variants jit actor_const --calls 1000 --out $R/latency_triton.json
+for impl in flax cudnn; do
+  for flags in "" "--xla_gpu_enable_triton_gemm=false"; do
+    XLA_FLAGS="$flags" python benchmarks/latency.py --heads energy --dtypes bfloat16 --set model.attention_impl=$impl \
+      --variants actor_const --calls 1000 --out $R/latency_${impl}${flags:+_notriton}.json
+  done
+done
 fi
 if want image; then
 el latency image

@@ -64,14 +64,17 @@ def make_call(pol: policy_lib.Policy, unflatten: Callable | None = None) -> Call
   return call
 
 
-def compile_actor(pol: policy_lib.Policy, params, key: jax.Array, obs_example, weights: str = "const"
-                  ) -> Actor:
+def compile_actor(pol: policy_lib.Policy, params, key: jax.Array, obs_example, weights: str = "const",
+                  compiler_options: dict | None = None) -> Actor:
   """An ``Actor`` compiled for ``obs_example``'s shape and dtype (a (B, To, O) array, or the image dict);
   another shape later is a ValueError naming both shapes, not a silent recompile in the control loop.
 
   ``weights``: how the cast parameters reach the call. ``const`` (default, fastest): closed over, so the
   call takes only (obs, key); ``args``: as a pytree argument (weights swappable without a recompile);
-  ``flat``: as one buffer sliced inside the call."""
+  ``flat``: as one buffer sliced inside the call. ``compiler_options``: XLA options for this call alone
+  (``XLA_FLAGS`` names without the dashes, e.g. ``{"xla_gpu_enable_triton_gemm": False}``, which the
+  fastest image call measured used; an unknown name raises), so the process's other programs keep XLA's
+  defaults."""
   if weights not in WEIGHTS:
     raise ValueError(f"weights={weights!r}; valid: {WEIGHTS}")
   cast = cast_params(params, pol.net.dtype)
@@ -83,7 +86,7 @@ def compile_actor(pol: policy_lib.Policy, params, key: jax.Array, obs_example, w
     fn, args = (lambda obs, k: call(cast, obs, k)), ()
   else:
     fn, args = make_call(pol), (cast,)
-  fn = jax.jit(_trace_once(fn, _shapes(obs_example)))
+  fn = jax.jit(_trace_once(fn, _shapes(obs_example)), compiler_options=compiler_options)
   jax.block_until_ready(fn(*args, obs_example, key))  # compile now, not in the control loop
   return Actor(fn, args, key)
 

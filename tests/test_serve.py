@@ -76,3 +76,16 @@ def test_image_actor_takes_uint8_frames():
   chunk, _ = actor.act(obs)
   np.testing.assert_allclose(chunk, pol.sample_chunk(params, obs, jax.random.split(jax.random.key(0))[1])[0],
                              rtol=1e-5, atol=2e-3)
+
+
+def test_actor_takes_xla_options_for_its_call_alone():
+  """compile_actor(compiler_options=...): XLA options reach this call's compile (an unknown one is refused
+  there, not ignored) and leave its function unchanged; here a GPU option the CPU compiler also parses."""
+  pol, params, _ = _policy("pusht:smoke")
+  obs, key = _obs(pol), jax.random.key(7)
+  want, _ = serve.compile_actor(pol, params, key, obs).act(obs)
+  got, _ = serve.compile_actor(pol, params, key, obs,
+                               compiler_options={"xla_gpu_enable_triton_gemm": False}).act(obs)
+  np.testing.assert_allclose(got, want, rtol=1e-6, atol=1e-4)
+  with pytest.raises(Exception, match="xla_gpu_enable_triton_gemm_typo"):
+    serve.compile_actor(pol, params, key, obs, compiler_options={"xla_gpu_enable_triton_gemm_typo": False})

@@ -121,11 +121,10 @@ def with_compute(cfg: ml_collections.ConfigDict, overrides) -> ml_collections.Co
   change the architecture the saved parameters belong to."""
   cfg = ml_collections.ConfigDict(cfg.to_dict())
   for item in overrides:
-    key = item.partition("=")[0]
-    if key not in COMPUTE_KEYS:
+    key, _, value = item.partition("=")
+    if key not in COMPUTE_CHOICES:
       raise config.ConfigError(f"--set {item}: a checkpoint's network may only be computed differently, "
                                f"not changed; keys: {', '.join(COMPUTE_KEYS)}")
-    value = item.partition("=")[2]
     if value not in COMPUTE_CHOICES[key]:
       raise config.ConfigError(f"--set {item}: {key} takes one of {', '.join(COMPUTE_CHOICES[key])}")
     section, leaf = key.split(".")

@@ -46,6 +46,7 @@ CASES = [(p.name, {}) for p in sorted(CALLS.glob("*.sh")) if p.name != "notebook
                        "G_ARGS": "--est-group-s 115 --group defaults '' '' --group lr8e-4 optim.lr=8e-4 ''"}),
     ("repro_eval.sh", {"RUN": "runs/img"}),
     ("latency_actor.sh", {"PARTS": "train"}),
+    ("image_fast.sh", {"TRAIN": "0"}),
     ("latency_actor.sh", {"PARTS": "image_gemm train train_flags"}),
 ]
 

@@ -27,12 +27,12 @@ python -m ejax.train --exp pusht_image $PUSHT_IMAGE_HDF5 --set model.compute_dty
   ${EVERY:+--set eval.every_steps=$EVERY} --set eval.final_episodes=1000 --set eval.record_episodes=4 $EXTRA \
   --workdir $W --no-progress ${RESUME:+--resume}
 [ -f $W/report.json ] || python -m ejax.evaluate --ckpt $W --episodes 1000 --out $W/partial_eval.json
-if [ "${FAST_EVAL:-0}" = 1 ]; then  # the checkpoint computed as the fastest batch-1 call was (H100 2026-12-24,
-  # 0.881 ms): the same 1,000 episodes with GEMM convolutions and cuDNN attention, without and with Triton GEMMs
+if [ "${FAST_EVAL:-0}" = 1 ]; then  # the checkpoint computed as the fastest batch-1 call was (H200 2026-12-24,
+  # 0.858 ms): the same 1,000 episodes with GEMM convolutions and cuDNN attention, with and without Triton GEMMs
   FAST="--set model.image_conv_impl=gemm --set model.attention_impl=cudnn"
   el "eval fast path"
+  python -m ejax.evaluate --ckpt $W --episodes 1000 $FAST --out $W/eval_gemm_cudnn.json
   XLA_FLAGS=--xla_gpu_enable_triton_gemm=false python -m ejax.evaluate --ckpt $W --episodes 1000 $FAST \
     --out $W/eval_gemm_cudnn_notriton.json
-  python -m ejax.evaluate --ckpt $W --episodes 1000 $FAST --out $W/eval_gemm_cudnn.json
 fi
 el done

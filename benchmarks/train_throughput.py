@@ -7,6 +7,8 @@ writes JSON (figures, card, batch, commit, command) to --out. Each row also carr
 one optimizer step (``flops_per_step``, from the lowered step's cost analysis: matmuls and elementwise,
 forward and backward) and the rate it implies (``achieved_tflops``): set against the card's peak, it says
 whether the step is compute-bound or waits on something else (launches, memory, the data gather).
+``kernels`` is the compiled module's census (``profiling.kernel_census``: its fusions, how many of them
+transpose, its custom calls), read from the text without a profile, so a layout change shows in any row.
 ``--profile DIR`` then traces a few more calls with ``jax.profiler`` (``ejax.profiling``): the row gets the
 costliest device ops, the device's busy fraction and the device time per model scope (``by_scope``: "the
 head's backward pass, 30%"), and DIR/<dtype>/ keeps the trace and the compiled step's HLO text (gzip'd).
@@ -47,6 +49,7 @@ def measure(cfg, calls: int, profile_dir: pathlib.Path | None = None) -> dict:
   run = train.make_run_steps(tr).lower(state, tr.train_data, k["data"], k["train"]).compile()
   state, m = jax.block_until_ready(run(state, tr.train_data, k["data"], k["train"]))
   compile_s = time.perf_counter() - t0
+  kernels = profiling.kernel_census(run.as_text())  # what one step launches, from the compiled text
   t0 = time.perf_counter()
   for _ in range(calls):
     state, m = run(state, tr.train_data, k["data"], k["train"])
@@ -70,7 +73,7 @@ def measure(cfg, calls: int, profile_dir: pathlib.Path | None = None) -> dict:
           "xla_flags": os.environ.get("XLA_FLAGS", ""), "steps_per_s": steps / seconds,
           "samples_per_s": steps * cfg.train.batch_size / seconds, "first_call_s": compile_s,
           "loss": float(m["loss"]), "params": policy_net.count_params(state.params), "flops_per_step": flops,
-          "achieved_tflops": flops * steps / seconds / 1e12 if flops else None}
+          "achieved_tflops": flops * steps / seconds / 1e12 if flops else None, "kernels": kernels}
 
 
 def parse_args(argv=None) -> argparse.Namespace:
@@ -92,8 +95,11 @@ def main(argv=None) -> int:
     cfg = config.apply_overrides(config.load(args.exp), args.overrides + [f"model.compute_dtype={dtype}"])
     rows.append(measure(cfg, args.calls, args.profile))
     r = rows[-1]
+    kn = r["kernels"]
     print(f"{dtype:9s} batch {r['batch_size']}: {r['steps_per_s']:.1f} steps/s, "
-          f"{r['samples_per_s']:.0f} samples/s (first call {r['first_call_s']:.1f} s)", flush=True)
+          f"{r['samples_per_s']:.0f} samples/s (first call {r['first_call_s']:.1f} s); compiled step: "
+          f"{kn['fusions']} fusions ({kn['transpose_fusions']} transposing), "
+          f"{kn['custom_calls']} custom calls", flush=True)
   report.write_benchmark(args.out, rows, "benchmarks/train_throughput.py", sys.argv[1:], commit=started)
   return 0
 

@@ -163,6 +163,35 @@ def hlo_op_names(hlo_text: str) -> dict[str, list[str]]:
   return {name: names_of(name, frozenset()) for name in own}
 
 
+_LAUNCH = re.compile(r"\s(fusion|custom-call)\(")
+_TARGET = re.compile(r'custom_call_target="([^"]*)"')
+
+
+def kernel_census(hlo_text: str) -> dict:
+  """What a compiled module launches, read from its text without running it: every fusion and custom call
+  (cuBLAS, cuDNN, Triton) outside the fused computations, each counted once (a while body's once, however many
+  times the loop runs). ``transpose_fusions`` counts the fusions XLA named for a transpose they do (layout
+  changes between kernels, the suspects of a memory-bound step); ``by_kind`` is ``kind_of`` over the fusions'
+  names and the custom calls' targets (``__cublas$lt$matmul`` is a matmul)."""
+  comp, fused, launches = None, set(), []
+  for line in hlo_text.splitlines():
+    if (m := _COMP.match(line)) and "=" not in line.split("(", 1)[0]:
+      comp = m.group(1)
+      continue
+    if (m := _INSTR.match(line)) is None or (op := _LAUNCH.search(line.split("metadata=", 1)[0])) is None:
+      continue
+    if op.group(1) == "fusion":
+      fused.update(_CALLS.findall(line))
+    target = t.group(1) if (t := _TARGET.search(line)) else m.group(1)
+    launches.append((comp, m.group(1) if op.group(1) == "fusion" else target, op.group(1)))
+  launched = [(name, op) for c, name, op in launches if c not in fused]
+  names = [name for name, _ in launched]
+  return {"fusions": sum(op == "fusion" for _, op in launched),
+          "custom_calls": sum(op == "custom-call" for _, op in launched),
+          "transpose_fusions": sum("transpose" in name for name, op in launched if op == "fusion"),
+          "by_kind": dict(collections.Counter(kind_of(n) for n in names).most_common())}
+
+
 # op_name parts that are transformations or control flow, not the model's modules
 _WRAPPERS = ("jit(", "jvp(", "transpose(", "vmap(", "pjit(", "remat(", "checkpoint(", "custom_jvp",
              "custom_vjp")

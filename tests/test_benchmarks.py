@@ -117,6 +117,11 @@ def test_train_throughput(tmp_path, pusht_zarr):
   assert row["batch_size"] == 32 and row["steps_per_s"] > 0 and row["samples_per_s"] == pytest.approx(
       row["steps_per_s"] * 32)
   assert (row["steps_per_call"], row["scan_unroll"]) == (5, 1)  # the smoke call's loop, as measured
+  # the compiled step's census (on a CPU XLA leaves its dots unfused, so no matmul kernels here; the GPU's
+  # GEMM fusions and cuBLAS calls are test_profiling's)
+  kn = row["kernels"]
+  assert kn["fusions"] > 0 and 0 <= kn["transpose_fusions"] <= kn["fusions"]
+  assert sum(kn["by_kind"].values()) == kn["fusions"] + kn["custom_calls"]
   # forward + backward touch every dense weight at least 3 times per sample, 2 FLOPs each (multiply, add)
   params = row["params"]
   assert 6 * params * 32 < row["flops_per_step"] < 200 * 6 * params * 32

@@ -110,6 +110,54 @@ def test_hlo_op_names_follow_fusions_into_their_computations():
   assert ops["copy.8"] == [] and ops["x"] == []
 
 
+CENSUS_HLO = """HloModule jit_run
+
+%fused_transpose.1 (p: f32[4,8]) -> f32[8,4] {
+  %p = f32[4,8]{1,0} parameter(0)
+  ROOT %t = f32[8,4]{1,0} transpose(%p), dimensions={1,0}
+}
+
+%fused_inner.2 (q: f32[8,4]) -> f32[8,4] {
+  %q = f32[8,4]{1,0} parameter(0)
+  ROOT %n = f32[8,4]{1,0} negate(%q)
+}
+
+%gemm_fusion_dot.3_computation (a: f32[8,4], b: f32[4,4]) -> f32[8,4] {
+  %a = f32[8,4]{1,0} parameter(0)
+  %inner = f32[8,4]{1,0} fusion(%a), kind=kLoop, calls=%fused_inner.2
+  %b = f32[4,4]{1,0} parameter(1)
+  ROOT %d = f32[8,4]{1,0} dot(%inner, %b), lhs_contracting_dims={1}, rhs_contracting_dims={0}
+}
+
+%body.4 (s: (f32[8,4], f32[4,4])) -> (f32[8,4], f32[4,4]) {
+  %s = (f32[8,4]{1,0}, f32[4,4]{1,0}) parameter(0)
+  %x = f32[8,4]{1,0} get-tuple-element(%s), index=0
+  %w = f32[4,4]{1,0} get-tuple-element(%s), index=1
+  %gemm_fusion_dot.3 = f32[8,4]{1,0} fusion(%x, %w), kind=kCustom, calls=%gemm_fusion_dot.3_computation
+  %custom-call.5 = (f32[8,4]{1,0}, s8[64]{0}) custom-call(%gemm_fusion_dot.3, %w), custom_call_target="__cublas$lt$matmul", metadata={op_name="jit(run)/while/body/dot_general"}
+  %r = f32[8,4]{1,0} get-tuple-element(%custom-call.5), index=0
+  ROOT %out = (f32[8,4]{1,0}, f32[4,4]{1,0}) tuple(%r, %w)
+}
+
+ENTRY %main.6 (x0: f32[4,8], w0: f32[4,4]) -> (f32[8,4], f32[4,4]) {
+  %x0 = f32[4,8]{1,0} parameter(0)
+  %w0 = f32[4,4]{1,0} parameter(1)
+  %input_transpose_fusion.7 = f32[8,4]{1,0} fusion(%x0), kind=kInput, calls=%fused_transpose.1, metadata={op_name="jit(run)/transpose"}
+  %t0 = (f32[8,4]{1,0}, f32[4,4]{1,0}) tuple(%input_transpose_fusion.7, %w0)
+  ROOT %while.8 = (f32[8,4]{1,0}, f32[4,4]{1,0}) while(%t0), condition=%cond, body=%body.4
+}
+"""  # noqa: E501 (HLO as XLA prints it)
+
+
+def test_kernel_census_counts_what_the_module_launches_once_each():
+  # the transpose fusion in the entry, the Triton GEMM and the cuBLAS call in the loop body (once, however
+  # many iterations); the fusion nested in the GEMM's computation is part of that kernel, not one of its own
+  assert profiling.kernel_census(CENSUS_HLO) == {
+      "fusions": 2, "custom_calls": 1, "transpose_fusions": 1, "by_kind": {"matmul": 2, "copy": 1}}
+  assert profiling.kernel_census(HLO) == {"fusions": 2, "custom_calls": 0, "transpose_fusions": 0,
+                                          "by_kind": {"elementwise": 2}}
+
+
 def test_scope_of_keeps_the_module_path_and_marks_gradients_and_random_bits():
   assert profiling.scope_of("jit(run)/while/body/closed_call/jvp(PolicyNet)/PolicyNet.encode/backbone/"
                             "block3/attn/dot_general") == "PolicyNet.encode/backbone/block*/attn"

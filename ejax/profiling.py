@@ -26,6 +26,9 @@ and the compiled module's text (``jax.jit(f).lower(...).compile().as_text()``) g
 kernels' time per such scope (``scope_of``: the module path with the block numbers folded, ``bwd`` for the
 gradient, ``[rng]`` for random bits), so a profile says "the head's backward pass, 30%" rather than
 "input_add_transpose_fusion_14, 3.7%".
+
+Without a trace, ``kernel_census`` reads the same text for what the module launches: its fusions (and how many
+of them XLA built around a transpose), its custom calls (cuBLAS), by kind.
 """
 
 from __future__ import annotations

@@ -58,6 +58,8 @@ def base_config() -> ml_collections.ConfigDict:
   cfg.model.image_stages = ((64, 1), (128, 2), (256, 2), (512, 2))  # ResNet-18 (channels, stride)
   cfg.model.image_conv_impl = "xla"   # xla | gemm: the convolutions as cuDNN's kernels or as one GEMM each
   #   (same parameters; gemm keeps a batch-1 call inside XLA's CUDA graphs, ejax/model/resnet.py)
+  cfg.model.token_assembly = "concat"  # concat | pad: how the token sequence is built (the same numbers;
+  #   policy_net.TOKEN_ASSEMBLIES)
 
   cfg.loss = ml_collections.ConfigDict()
   cfg.loss.alpha = 1.0

@@ -47,6 +47,7 @@ CASES = [(p.name, {}) for p in sorted(CALLS.glob("*.sh")) if p.name != "notebook
     ("repro_eval.sh", {"RUN": "runs/img"}),
     ("latency_actor.sh", {"PARTS": "train"}),
     ("image_fast.sh", {"TRAIN": "0"}),
+    ("latency_actor.sh", {"PARTS": "train_layout"}),
     ("latency_actor.sh", {"PARTS": "image_gemm train train_flags"}),
 ]
 

@@ -148,6 +148,37 @@ def test_attention_impl_keeps_dropout_in_training():
   np.testing.assert_array_equal(z["pallas"], z["flax"])
 
 
+@pytest.mark.parametrize("dtype", ["float32", "bfloat16"])
+def test_token_assemblies_give_the_same_numbers_and_gradients(dtype):
+  """model.token_assembly builds the same sequence another way: with dropout in training, the same key gives
+  the same z and the same gradient, bit for bit in float32; in bfloat16 z is the same up to where XLA rounds
+  between its fusions (the same function compiled into other kernels); an unknown name lists the valid
+  ones."""
+  nets = {ta: tiny_net(attention="causal", dropout=0.3, compute_dtype=dtype, token_assembly=ta)
+          for ta in policy_net.TOKEN_ASSEMBLIES}
+  params = policy_net.init_params(nets["concat"], jax.random.key(0), obs_dim=4)
+  params = jax.tree.map(lambda p: p + 0.01, params)
+  obs = jax.random.normal(jax.random.key(1), (3, 2, 4))
+
+  def loss(p, net):
+    z = net.apply({"params": p}, obs, False, method=policy_net.PolicyNet.encode,
+                  rngs={"dropout": jax.random.key(2)})
+    return jnp.sum(jnp.sin(z.astype(jnp.float32))), z
+  grad = jax.jit(jax.value_and_grad(loss, has_aux=True), static_argnums=1)
+  (_, z_c), g_c = grad(params, nets["concat"])
+  (_, z_p), g_p = grad(params, nets["pad"])
+  assert z_c.shape == (3, 16, 32)
+  if dtype == "float32":
+    np.testing.assert_array_equal(z_p, z_c)
+    jax.tree.map(np.testing.assert_array_equal, g_p, g_c)
+  else:  # z within a few bf16 ulps of |z| ~ 1-4 (a token in the wrong row would be off by O(1)); the bf16
+    # gradients of two compilations differ by more than that, so float32 is where they are compared
+    np.testing.assert_allclose(np.float32(z_p), np.float32(z_c), atol=0.06, rtol=0.02)
+  assert float(jnp.abs(g_c["action_tokens"]).sum()) > 0 and float(jnp.abs(g_c["pos_emb"][:2]).sum()) > 0
+  with pytest.raises(ValueError, match="valid"):
+    policy_net.init_params(tiny_net(token_assembly="stack"), jax.random.key(0), obs_dim=4)
+
+
 def test_attention_impl_rejects_bad_choices():
   with pytest.raises(ValueError, match="valid"):
     policy_net.init_params(tiny_net(attention_impl="flash"), jax.random.key(0), obs_dim=4)

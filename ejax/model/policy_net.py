@@ -33,6 +33,11 @@ from ejax.model import diffusion_head, encoders, energy_head, resnet, transforme
 
 HEADS = ("energy", "mse", "diffusion")
 DENOISERS = ("head", "backbone")  # diffusion: a denoiser head on z, or the transformer itself (DP-T)
+# how [observation tokens ; action tokens] + positions is built: one concatenation of activations, or the
+# observation tokens zero-padded to the sequence plus the laid-out (L, D) parameters. The same numbers
+# (tested: bit for bit in float32, in bfloat16 up to XLA's rounding between fusions); on the GPU XLA chose a
+# token-major layout around the concatenation ("pad" is the experiment: RESULTS.md)
+TOKEN_ASSEMBLIES = ("concat", "pad")
 
 
 class PolicyNet(nn.Module):
@@ -64,12 +69,15 @@ class PolicyNet(nn.Module):
   image_keypoints: int = 32    # spatial-softmax keypoints
   image_stages: tuple = resnet.STAGES
   image_conv_impl: str = "xla"  # resnet.CONV_IMPLS: the ResNet's convolutions as cuDNN's or as GEMMs
+  token_assembly: str = "concat"  # TOKEN_ASSEMBLIES: how the token sequence is built (the same numbers)
 
   def setup(self):
     if self.head not in HEADS:
       raise ValueError(f"unknown head {self.head!r}; valid: {HEADS}")
     if self.head == "diffusion" and self.inference not in diffusion_head.INFERENCE:
       raise ValueError(f"unknown diffusion inference {self.inference!r}; valid: {diffusion_head.INFERENCE}")
+    if self.token_assembly not in TOKEN_ASSEMBLIES:
+      raise ValueError(f"unknown token_assembly {self.token_assembly!r}; valid: {TOKEN_ASSEMBLIES}")
     if self.diffusion_denoiser not in DENOISERS:
       raise ValueError(f"unknown diffusion_denoiser {self.diffusion_denoiser!r}; valid: {DENOISERS}")
     if self.image_crop:
@@ -112,10 +120,18 @@ class PolicyNet(nn.Module):
                                              *self.image_crop, None))
     batch = lowdim_BxTxO.shape[0]
     obs_tok_BxTxD = self.encoder(obs_BxTxO)
-    act_tok_BxHxD = jnp.broadcast_to(self.action_tokens, (batch, self.horizon, self.width))
-    if act_in_BxHxD is not None:
-      act_tok_BxHxD = act_tok_BxHxD + act_in_BxHxD
-    x_BxLxD = jnp.concatenate([obs_tok_BxTxD, act_tok_BxHxD], axis=1) + self.pos_emb
+    if self.token_assembly == "pad" and act_in_BxHxD is None:
+      # no concatenation of activations: the observation tokens padded with zeros to the sequence, plus the
+      # (L, D) parameters laid out once (zeros on the observation rows); each element is the same sum
+      act_LxD = jnp.concatenate([jnp.zeros((self.obs_horizon, self.width), self.action_tokens.dtype),
+                                 self.action_tokens]) + self.pos_emb
+      obs_BxLxD = jnp.pad(obs_tok_BxTxD, ((0, 0), (0, self.horizon), (0, 0)))
+      x_BxLxD = obs_BxLxD + act_LxD
+    else:
+      act_tok_BxHxD = jnp.broadcast_to(self.action_tokens, (batch, self.horizon, self.width))
+      if act_in_BxHxD is not None:
+        act_tok_BxHxD = act_tok_BxHxD + act_in_BxHxD
+      x_BxLxD = jnp.concatenate([obs_tok_BxTxD, act_tok_BxHxD], axis=1) + self.pos_emb
     x_BxLxD = self.backbone(x_BxLxD, self.mask, deterministic)
     return x_BxLxD[:, self.obs_horizon:]
 
@@ -179,7 +195,8 @@ def build(model_cfg: ml_collections.ConfigDict, action_dim: int, obs_horizon: in
       image_features=model_cfg.get("image_features", 64),
       image_keypoints=model_cfg.get("image_keypoints", 32),
       image_stages=tuple(map(tuple, model_cfg.get("image_stages", resnet.STAGES))),
-      image_conv_impl=model_cfg.get("image_conv_impl", "xla"))
+      image_conv_impl=model_cfg.get("image_conv_impl", "xla"),
+      token_assembly=model_cfg.get("token_assembly", "concat"))
 
 
 def draw_noise(net: PolicyNet, key: jax.Array, num_samples: int, batch: int, dist: str) -> jax.Array:

@@ -49,7 +49,8 @@ def measure(cfg, calls: int, profile_dir: pathlib.Path | None = None) -> dict:
   run = train.make_run_steps(tr).lower(state, tr.train_data, k["data"], k["train"]).compile()
   state, m = jax.block_until_ready(run(state, tr.train_data, k["data"], k["train"]))
   compile_s = time.perf_counter() - t0
-  kernels = profiling.kernel_census(run.as_text())  # what one step launches, from the compiled text
+  hlo = run.as_text()
+  kernels = profiling.kernel_census(hlo)  # what one step launches, from the compiled text
   t0 = time.perf_counter()
   for _ in range(calls):
     state, m = run(state, tr.train_data, k["data"], k["train"])
@@ -62,7 +63,6 @@ def measure(cfg, calls: int, profile_dir: pathlib.Path | None = None) -> dict:
       nonlocal state
       state, _ = jax.block_until_ready(run(state, tr.train_data, k["data"], k["train"]))
     # the 60 costliest kernels (not 15): the step is ~1,400 kernels and the trace itself stays on the device
-    hlo = run.as_text()
     prof_dir = profile_dir / cfg.model.compute_dtype
     prof = profiling.profile(one_call, 3, prof_dir, k=60, hlo_text=hlo)
     with gzip.open(prof_dir / "train_step.hlo.txt.gz", "wt") as f:  # small, and packed back with the JSON

@@ -134,18 +134,22 @@ _MODULE = re.compile(r"^\s*HloModule\s+([\w.\-]+)")
 _COMP = re.compile(r"^(?:ENTRY\s+)?%?([\w.\-]+)\s*\(.*\{\s*$")
 
 
-def hlo_op_names(hlo_text: str) -> dict[str, list[str]]:
-  """Every instruction of an HLO module's text -> the ``op_name``s it computes: its own, and for a fusion
-  (or any instruction that calls computations) those of every instruction inside, recursively."""
-  own, calls, comps, comp = {}, {}, {}, None
+def _instructions(hlo_text: str):
+  """(computation, instruction name, line) for every instruction line of an HLO module's text (computation
+  None before the first one's header)."""
+  comp = None
   for line in hlo_text.splitlines():
     if (m := _COMP.match(line)) and "=" not in line.split("(", 1)[0]:
       comp = m.group(1)
-      comps[comp] = []
-      continue
-    if (m := _INSTR.match(line)) is None:
-      continue
-    name = m.group(1)
+    elif (m := _INSTR.match(line)) is not None:
+      yield comp, m.group(1), line
+
+
+def hlo_op_names(hlo_text: str) -> dict[str, list[str]]:
+  """Every instruction of an HLO module's text -> the ``op_name``s it computes: its own, and for a fusion
+  (or any instruction that calls computations) those of every instruction inside, recursively."""
+  own, calls, comps = {}, {}, collections.defaultdict(list)
+  for comp, name, line in _instructions(hlo_text):
     if comp is not None:
       comps[comp].append(name)
     own[name] = _OP_NAME.findall(line)[:1]
@@ -176,23 +180,20 @@ def kernel_census(hlo_text: str) -> dict:
   times the loop runs). ``transpose_fusions`` counts the fusions XLA named for a transpose they do (layout
   changes between kernels, the suspects of a memory-bound step); ``by_kind`` is ``kind_of`` over the fusions'
   names and the custom calls' targets (``__cublas$lt$matmul`` is a matmul)."""
-  comp, fused, launches = None, set(), []
-  for line in hlo_text.splitlines():
-    if (m := _COMP.match(line)) and "=" not in line.split("(", 1)[0]:
-      comp = m.group(1)
-      continue
-    if (m := _INSTR.match(line)) is None or (op := _LAUNCH.search(line.split("metadata=", 1)[0])) is None:
+  fused, launches = set(), []  # launches: (computation, op, the name kind_of reads)
+  for comp, name, line in _instructions(hlo_text):
+    if (op := _LAUNCH.search(line.split("metadata=", 1)[0])) is None:
       continue
     if op.group(1) == "fusion":
       fused.update(_CALLS.findall(line))
-    target = t.group(1) if (t := _TARGET.search(line)) else m.group(1)
-    launches.append((comp, m.group(1) if op.group(1) == "fusion" else target, op.group(1)))
-  launched = [(name, op) for c, name, op in launches if c not in fused]
-  names = [name for name, _ in launched]
-  return {"fusions": sum(op == "fusion" for _, op in launched),
-          "custom_calls": sum(op == "custom-call" for _, op in launched),
-          "transpose_fusions": sum("transpose" in name for name, op in launched if op == "fusion"),
-          "by_kind": dict(collections.Counter(kind_of(n) for n in names).most_common())}
+    elif t := _TARGET.search(line):
+      name = t.group(1)
+    launches.append((comp, op.group(1), name))
+  launched = [(op, name) for comp, op, name in launches if comp not in fused]
+  return {"fusions": sum(op == "fusion" for op, _ in launched),
+          "custom_calls": sum(op == "custom-call" for op, _ in launched),
+          "transpose_fusions": sum(op == "fusion" and "transpose" in name for op, name in launched),
+          "by_kind": dict(collections.Counter(kind_of(name) for _, name in launched).most_common())}
 
 
 # op_name parts that are transformations or control flow, not the model's modules

@@ -94,16 +94,21 @@ el "latency image, the ResNet's convolutions as GEMMs (cuDNN's convolutions are 
   splits the call's graph). 2026-12-24, H100, 300 calls: XLA's Triton GEMM aborted on the gathered windows \
   (an optimisation barrier, b6736b1, is meant to avoid it); with --xla_gpu_enable_triton_gemm=false gemm ran 1.001 ms, \
   0.881 with cuDNN attention. Now: 1,000 calls, the same machine's cuDNN-convolution rows beside them"
+# GEMM_ROWS: "convolutions attention [notriton]" rows, ";" between them (image_fast.sh names three);
+# GEMM_PROFILE=0 skips the profiled row
 NT="--xla_gpu_enable_triton_gemm=false"
-for row in "xla flax" "xla cudnn" "gemm flax" "gemm cudnn" "gemm cudnn $NT" "xla cudnn $NT"; do
+IFS=";" read -ra rows <<< "${GEMM_ROWS:-xla flax;xla cudnn;gemm flax;gemm cudnn;gemm cudnn notriton;xla cudnn notriton}"
+for row in "${rows[@]}"; do
   set -- $row; tag=image_conv_$1_attn_$2${3:+_notriton}
-  XLA_FLAGS="$3" python benchmarks/latency.py --exp pusht_image --heads energy --dtypes bfloat16 \
+  XLA_FLAGS="${3:+$NT}" python benchmarks/latency.py --exp pusht_image --heads energy --dtypes bfloat16 \
     --variants actor_const --set model.image_conv_impl=$1 --set model.attention_impl=$2 --calls 1000 \
     --out $R/latency_$tag.json
 done
+if [ "${GEMM_PROFILE:-1}" = 1 ]; then
 XLA_FLAGS=$PROF_CB python benchmarks/latency.py --exp pusht_image --heads energy --dtypes bfloat16 \
   --variants actor_const --set model.image_conv_impl=gemm --set model.attention_impl=cudnn --calls 300 \
   --profile $R/prof_image_gemm --out $R/latency_image_gemm_cudnn_profiled.json
+fi
 fi
 if want train; then
 DATA=$PUSHT_LOWDIM_ANY

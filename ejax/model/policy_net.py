@@ -122,7 +122,8 @@ class PolicyNet(nn.Module):
     obs_tok_BxTxD = self.encoder(obs_BxTxO)
     if self.token_assembly == "pad" and act_in_BxHxD is None:
       # no concatenation of activations: the observation tokens padded with zeros to the sequence, plus the
-      # (L, D) parameters laid out once (zeros on the observation rows); each element is the same sum
+      # (L, D) parameters laid out once (zeros on the observation rows); each element is the same sum. The
+      # backbone denoiser's act_in keeps the concatenation: added here it would sum in another order
       act_LxD = jnp.concatenate([jnp.zeros((self.obs_horizon, self.width), self.action_tokens.dtype),
                                  self.action_tokens]) + self.pos_emb
       obs_BxLxD = jnp.pad(obs_tok_BxTxD, ((0, 0), (0, self.horizon), (0, 0)))

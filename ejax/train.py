@@ -184,7 +184,8 @@ def make_train_step(tr: Trainer):
     params = optax.apply_updates(state.params, updates)
     decay = optim.ema_decay(cfg.ema, state.step + 1)
     ema_params = optim.ema_update(state.ema_params, params, decay)
-    metrics = {"loss": loss, "grad_norm": optax.tree.norm(grads), "param_norm": optax.tree.norm(params),
+    # the clip's own norm (the same computation: XLA computes it once)
+    metrics = {"loss": loss, "grad_norm": optim.global_norm(cfg.optim, grads),
                "lr": tr.lr(state.step), "ema_decay": decay, **aux}
     return TrainState(state.step + 1, params, ema_params, opt_state), metrics
 
@@ -223,7 +224,9 @@ def make_run_steps(tr: Trainer, max_traces: int | None = None, compiler_options:
       batch = batch_for_step(tr, data, key_data, state.step)
       return train_step(state, batch, jax.random.fold_in(key_train, state.step))
     state, metrics = jax.lax.scan(body, state, None, length=tr.cfg.train.steps_per_call, unroll=unroll)
-    return state, jax.tree.map(jnp.mean, metrics)
+    # the parameters' norm once a call, after its last step (one reduction a leaf: inside the step it was 160
+    # kernels of every step's ~1,400 on a GPU)
+    return state, {**jax.tree.map(jnp.mean, metrics), "param_norm": optax.tree.norm(state.params)}
 
   if max_traces is not None:
     run = chex.assert_max_traces(run, n=max_traces)

@@ -42,8 +42,29 @@ def test_train_step_is_pure_and_reports_metrics():
   s1, m1 = step(state, batch, jax.random.key(2))
   s2, m2 = step(state, batch, jax.random.key(2))
   chex.assert_trees_all_equal(s1.params, s2.params)
-  assert {"loss", "grad_norm", "param_norm", "lr", "ema_decay"} <= set(m1)
+  assert {"loss", "grad_norm", "lr", "ema_decay"} <= set(m1)
   assert int(s1.step) == 1 and float(m1["grad_norm"]) > 0
+  # the parameters' norm comes once a call, of the state after its last step
+  state, m = train.make_run_steps(tr)(s1, tr.train_data, jax.random.key(1), jax.random.key(2))
+  np.testing.assert_allclose(float(m["param_norm"]), float(optax.tree.norm(state.params)), rtol=1e-6)
+
+
+@pytest.mark.parametrize("grad_clip", [1e-3, 1e3])  # clipped, and left alone
+def test_flat_clip_norm_clips_as_optax_does(grad_clip):
+  params = {"a": {"kernel": jnp.ones((3, 4))}, "b": jnp.arange(5.0), "c": jnp.zeros(())}
+  grads = jax.tree.map(lambda x: jax.random.normal(jax.random.key(x.size), x.shape), params)
+  got = {}
+  for how in optim.CLIP_NORMS:
+    cfg = smoke(f"optim.clip_norm={how}", f"optim.grad_clip={grad_clip}").optim
+    np.testing.assert_allclose(float(optim.global_norm(cfg, grads)), float(optax.tree.norm(grads)), rtol=1e-6)
+    tx = optim.clip_by_global_norm(cfg)
+    got[how], state = tx.update(grads, tx.init(params), params)
+    assert jax.tree.structure(state) == jax.tree.structure(optax.EmptyState())  # checkpoints unchanged
+  chex.assert_trees_all_close(got["flat"], got["leaves"], rtol=1e-6)
+  want = 1.0 if grad_clip > 1 else grad_clip / float(optax.tree.norm(grads))
+  chex.assert_trees_all_close(got["flat"], jax.tree.map(lambda g: g * want, grads), rtol=1e-5)
+  with pytest.raises(ValueError, match="optim.clip_norm"):
+    optim.global_norm(smoke("optim.clip_norm=rows").optim, grads)
 
 
 def test_ema_schedule_matches_diffusion_policy():

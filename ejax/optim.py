@@ -37,9 +37,45 @@ def decay_mask(optim_cfg: ml_collections.ConfigDict):
   raise ValueError(f"unknown optim.decay {how!r}; valid: all, kernels")
 
 
+CLIP_NORMS = ("leaves", "flat")
+
+
+def global_norm(optim_cfg: ml_collections.ConfigDict, tree) -> jax.Array:
+  """The Euclidean norm of every leaf together, as ``optim.clip_norm`` computes it: "leaves" (optax's: one
+  sum of squares a leaf, then their sum; on a GPU one reduction kernel a leaf, 160 a step for the PushT
+  policy) or "flat" (one reduction over the leaves' concatenation). The same number up to float32 rounding."""
+  how = optim_cfg.get("clip_norm", "leaves")
+  if how == "leaves":
+    return optax.tree.norm(tree)
+  if how == "flat":
+    leaves = jax.tree.leaves(tree)
+    flat = jnp.concatenate([jnp.ravel(x).astype(jnp.float32) for x in leaves]) if leaves else jnp.zeros(0)
+    return jnp.sqrt(jnp.sum(jnp.square(flat)))
+  raise ValueError(f"unknown optim.clip_norm {how!r}; valid: {CLIP_NORMS}")
+
+
+def clip_by_global_norm(optim_cfg: ml_collections.ConfigDict) -> optax.GradientTransformation:
+  """optax's ``clip_by_global_norm(optim.grad_clip)`` with the norm computed as ``global_norm`` says: the
+  same empty state, the same arithmetic around the norm (the unused branch masked before the division)."""
+  if optim_cfg.get("clip_norm", "leaves") == "leaves":
+    return optax.clip_by_global_norm(optim_cfg.grad_clip)
+  max_norm = optim_cfg.grad_clip
+
+  def update_fn(updates, state, params=None):
+    del params
+    g_norm = global_norm(optim_cfg, updates)
+    trigger = g_norm < max_norm
+    g_norm = jnp.where(trigger, 1.0, g_norm)
+    updates = jax.tree.map(lambda t: jax.lax.select(trigger, t, (t / g_norm.astype(t.dtype)) * max_norm),
+                           updates)
+    return updates, state
+
+  return optax.GradientTransformation(optax.init_empty_state, update_fn)
+
+
 def optimizer(optim_cfg: ml_collections.ConfigDict, lr: optax.Schedule) -> optax.GradientTransformation:
   return optax.chain(
-      optax.clip_by_global_norm(optim_cfg.grad_clip),
+      clip_by_global_norm(optim_cfg),
       optax.adamw(lr, b1=optim_cfg.b1, b2=optim_cfg.b2, weight_decay=optim_cfg.weight_decay,
                   mask=decay_mask(optim_cfg)),
   )

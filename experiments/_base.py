@@ -75,6 +75,8 @@ def base_config() -> ml_collections.ConfigDict:
   cfg.optim.warmup_steps = 500
   cfg.optim.schedule = "cosine"       # cosine | constant
   cfg.optim.grad_clip = 1.0
+  cfg.optim.clip_norm = "leaves"      # how the clip's global norm is reduced: leaves (optax's) | flat (one
+  #                                     reduction over all leaves; the same number up to float32 rounding)
 
   cfg.ema = ml_collections.ConfigDict()
   cfg.ema.enabled = True

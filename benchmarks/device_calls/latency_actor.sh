@@ -132,12 +132,23 @@ if want train_layout; then
 DATA=$PUSHT_LOWDIM_ANY
 el "train: the token sequence built without a concatenation of activations (model.token_assembly=pad, the same \
   numbers) beside the defaults: the compiled H100 step of 2026-12-24 kept the backbone's residual stream token-major \
-  and batch-minor, 198 of its 1,232 fusions transposing (RESULTS.md, the train step's compiled module); each row \
-  prints its census"
-for ta in concat pad; do
-  python benchmarks/train_throughput.py --exp pusht $DATA --set model.token_assembly=$ta --dtypes bfloat16 \
-    --calls 30 --out $R/train_throughput_tokens_$ta.json
+  and batch-minor, 198 of its 1,232 fusions transposing (RESULTS.md, the train step's compiled module); and the \
+  clip's global norm as one reduction (optim.clip_norm=flat) where optax's is one a leaf (160 a step). The \
+  defaults are profiled (the parameters' norm now once a call, not every step); each row prints its census"
+python benchmarks/train_throughput.py --exp pusht $DATA --dtypes bfloat16 --calls 30 \
+  --profile $R/prof_train_head --out $R/train_throughput_head.json
+for row in "pad leaves" "concat flat" "pad flat"; do
+  set -- $row
+  python benchmarks/train_throughput.py --exp pusht $DATA --set model.token_assembly=$1 --set optim.clip_norm=$2 \
+    --dtypes bfloat16 --calls 30 --out $R/train_throughput_tokens_$1_clip_$2.json
 done
+el "train: the levers that keep the numbers (pad, flat) with the ones that change the model (the energy MLP at \
+  width 256, one noise draw per chunk: 99.1 steps/s on 2026-12-24) together, and cuBLASLt for the GEMMs"
+python benchmarks/train_throughput.py --exp pusht $DATA --set model.token_assembly=pad --set optim.clip_norm=flat \
+  --set model.head_width=256 --set model.noise_per_step=False --dtypes bfloat16 --calls 30 \
+  --out $R/train_throughput_pad_flat_hw256_shared_noise.json
+XLA_FLAGS="--xla_gpu_enable_cublaslt=true" python benchmarks/train_throughput.py --exp pusht $DATA --dtypes bfloat16 \
+  --calls 30 --out $R/train_throughput_cublaslt.json
 fi
 if want train_flags; then
 DATA=$PUSHT_LOWDIM_ANY

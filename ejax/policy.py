@@ -112,7 +112,8 @@ def untrained(cfg: ml_collections.ConfigDict, env, key: jax.Array) -> tuple[Poli
 # on the same parameters) -> their values: a checkpoint may be evaluated or served under any of them
 COMPUTE_CHOICES = {"model.attention_impl": transformer.ATTENTION_IMPLS,
                    "model.image_conv_impl": resnet.CONV_IMPLS, "model.compute_dtype": ("float32", "bfloat16"),
-                   "model.token_assembly": policy_net.TOKEN_ASSEMBLIES}
+                   "model.token_assembly": policy_net.TOKEN_ASSEMBLIES,
+                   "model.residual_layout": transformer.RESIDUAL_LAYOUTS}
 COMPUTE_KEYS = tuple(COMPUTE_CHOICES)
 
 

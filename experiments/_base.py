@@ -60,6 +60,8 @@ def base_config() -> ml_collections.ConfigDict:
   #   (same parameters; gemm keeps a batch-1 call inside XLA's CUDA graphs, ejax/model/resnet.py)
   cfg.model.token_assembly = "concat"  # concat | pad: how the token sequence is built (the same numbers;
   #   policy_net.TOKEN_ASSEMBLIES)
+  cfg.model.residual_layout = "tokens"  # tokens | rows: the backbone's residual stream as (B, L, D) or as
+  #   (B*L, D) rows between the attention calls (the same numbers; transformer.RESIDUAL_LAYOUTS)
 
   cfg.loss = ml_collections.ConfigDict()
   cfg.loss.alpha = 1.0

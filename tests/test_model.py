@@ -1,5 +1,6 @@
 """Model shapes, the adaLN-Zero identity at init, attention masks, one-pass sampling."""
 
+import chex
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
@@ -148,15 +149,22 @@ def test_attention_impl_keeps_dropout_in_training():
   np.testing.assert_array_equal(z["pallas"], z["flax"])
 
 
+@pytest.mark.parametrize("choice", [("token_assembly", "pad", "stack"), ("residual_layout", "rows", "heads")])
 @pytest.mark.parametrize("dtype", ["float32", "bfloat16"])
-def test_token_assemblies_give_the_same_numbers_and_gradients(dtype):
-  """model.token_assembly builds the same sequence another way: with dropout in training, the same key gives
-  the same z and the same gradient, bit for bit in float32; in bfloat16 z is the same up to where XLA rounds
+def test_layout_choices_give_the_same_numbers_and_gradients(dtype, choice):
+  """model.token_assembly=pad builds the same token sequence another way, model.residual_layout=rows keeps the
+  backbone's stream as rows: with dropout in training, the same key gives the same z as the defaults, bit for
+  bit in float32, and the same gradient (bit for bit for pad; for rows up to float32 rounding, a bias's
+  gradient summed over B*L rows rather than over B and L); in bfloat16 z is the same up to where XLA rounds
   between its fusions (the same function compiled into other kernels); an unknown name lists the valid
   ones."""
-  nets = {ta: tiny_net(attention="causal", dropout=0.3, compute_dtype=dtype, token_assembly=ta)
-          for ta in policy_net.TOKEN_ASSEMBLIES}
-  params = policy_net.init_params(nets["concat"], jax.random.key(0), obs_dim=4)
+  key, other, bad = choice
+  nets = {v: tiny_net(attention="causal", dropout=0.3, compute_dtype=dtype, **{key: v})
+          for v in (_base.base_config().model[key], other)}
+  default = _base.base_config().model[key]
+  params = policy_net.init_params(nets[default], jax.random.key(0), obs_dim=4)
+  assert jax.tree.structure(policy_net.init_params(nets[other], jax.random.key(0), obs_dim=4)) == \
+      jax.tree.structure(params)
   params = jax.tree.map(lambda p: p + 0.01, params)
   obs = jax.random.normal(jax.random.key(1), (3, 2, 4))
 
@@ -165,18 +173,21 @@ def test_token_assemblies_give_the_same_numbers_and_gradients(dtype):
                   rngs={"dropout": jax.random.key(2)})
     return jnp.sum(jnp.sin(z.astype(jnp.float32))), z
   grad = jax.jit(jax.value_and_grad(loss, has_aux=True), static_argnums=1)
-  (_, z_c), g_c = grad(params, nets["concat"])
-  (_, z_p), g_p = grad(params, nets["pad"])
+  (_, z_c), g_c = grad(params, nets[default])
+  (_, z_p), g_p = grad(params, nets[other])
   assert z_c.shape == (3, 16, 32)
   if dtype == "float32":
     np.testing.assert_array_equal(z_p, z_c)
-    jax.tree.map(np.testing.assert_array_equal, g_p, g_c)
+    if key == "token_assembly":
+      jax.tree.map(np.testing.assert_array_equal, g_p, g_c)
+    else:
+      chex.assert_trees_all_close(g_p, g_c, rtol=1e-5, atol=1e-6)
   else:  # z within a few bf16 ulps of |z| ~ 1-4 (a token in the wrong row would be off by O(1)); the bf16
     # gradients of two compilations differ by more than that, so float32 is where they are compared
     np.testing.assert_allclose(np.float32(z_p), np.float32(z_c), atol=0.06, rtol=0.02)
   assert float(jnp.abs(g_c["action_tokens"]).sum()) > 0 and float(jnp.abs(g_c["pos_emb"][:2]).sum()) > 0
   with pytest.raises(ValueError, match="valid"):
-    policy_net.init_params(tiny_net(token_assembly="stack"), jax.random.key(0), obs_dim=4)
+    policy_net.init_params(tiny_net(**{key: bad}), jax.random.key(0), obs_dim=4)
 
 
 def test_attention_impl_rejects_bad_choices():

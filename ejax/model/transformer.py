@@ -21,6 +21,12 @@ whole stack as Pallas kernels, four launches per block (``fused_transformer``; f
 above its ``MAX_BATCH`` take flax's path; ``PolicyNet`` runs its energy head as ``fused_head``'s kernels
 too). Training with dropout always takes flax's path:
 ``jax.nn.dot_product_attention`` and the fused stack have no dropout.
+
+How the residual stream is shaped between the attention calls is a third (``residual_layout``, the same
+numbers, bit for bit in float32): ``tokens`` keeps it (B, L, D) as flax's modules take it; ``rows`` keeps it
+(B*L, D), so that the layer norms, the MLP, the residual adds and their dropout act on rows and only the
+attention sees (B, L, D). On a GPU XLA laid the (B, L, D) stream out token-major and batch-minor and
+transposed it around every GEMM (benchmarks/RESULTS.md, the train step's compiled module).
 """
 
 from __future__ import annotations
@@ -36,6 +42,7 @@ from ejax.model import fused_transformer
 
 ATTENTION_PATTERNS = ("full", "causal", "prefix", "dpt")
 ATTENTION_IMPLS = ("flax", "xla", "cudnn", "pallas")
+RESIDUAL_LAYOUTS = ("tokens", "rows")
 
 
 def attention_mask(pattern: str, num_obs_tokens: int, num_act_tokens: int) -> np.ndarray:
@@ -90,13 +97,18 @@ class Block(nn.Module):
   pattern: str = "full"     # the mask's pattern, for the fused kernels (the mask itself is an argument)
 
   @nn.compact
-  def __call__(self, x_BxLxD, mask_LxL, deterministic: bool = True):
-    h = nn.LayerNorm(dtype=self.dtype, name="ln_attn")(x_BxLxD)
-    h = nn.MultiHeadDotProductAttention(
-        num_heads=self.num_heads, qkv_features=self.width, dropout_rate=self.dropout,
-        deterministic=deterministic, dtype=self.dtype,
-        attention_fn=attention_fn(self.attention_impl, self.pattern, self.dtype),
-        name="attn")(h, h, mask=mask_LxL[None, None])
+  def __call__(self, x_BxLxD, mask_LxL, deterministic: bool = True, seq_len: int | None = None):
+    """x (B, L, D), or (B*L, D) rows with ``seq_len`` = L: the same parameters, the same numbers."""
+    def attend(h):
+      h_BxLxD = h if seq_len is None else h.reshape(-1, seq_len, h.shape[-1])
+      h_BxLxD = nn.MultiHeadDotProductAttention(
+          num_heads=self.num_heads, qkv_features=self.width, dropout_rate=self.dropout,
+          deterministic=deterministic, dtype=self.dtype,
+          attention_fn=attention_fn(self.attention_impl, self.pattern, self.dtype),
+          name="attn")(h_BxLxD, h_BxLxD, mask=mask_LxL[None, None])
+      return h_BxLxD if seq_len is None else h_BxLxD.reshape(h.shape)
+
+    h = attend(nn.LayerNorm(dtype=self.dtype, name="ln_attn")(x_BxLxD))
     x_BxLxD = x_BxLxD + nn.Dropout(self.dropout)(h, deterministic=deterministic)
     h = nn.LayerNorm(dtype=self.dtype, name="ln_mlp")(x_BxLxD)
     h = nn.Dense(self.mlp_ratio * self.width, dtype=self.dtype, name="fc1")(h)
@@ -114,14 +126,20 @@ class Transformer(nn.Module):
   dtype: Any = jnp.float32
   attention_impl: str = "flax"
   pattern: str = "full"
+  residual_layout: str = "tokens"  # RESIDUAL_LAYOUTS (module docstring)
 
   @nn.compact
   def __call__(self, x_BxLxD, mask_LxL, deterministic: bool = True):
+    if self.residual_layout not in RESIDUAL_LAYOUTS:
+      raise ValueError(f"unknown residual_layout {self.residual_layout!r}; valid: {RESIDUAL_LAYOUTS}")
     mask_LxL = jnp.asarray(mask_LxL)
     if (self.attention_impl == "pallas" and deterministic and not self.is_initializing()
         and x_BxLxD.shape[0] <= fused_transformer.MAX_BATCH):
       return fused_transformer.apply(self.variables["params"], x_BxLxD, mask_LxL, self.num_heads, self.dtype)
+    rows = self.residual_layout == "rows"
+    shape = x_BxLxD.shape
+    x = x_BxLxD.reshape(-1, shape[-1]) if rows else x_BxLxD
     for i in range(self.depth):
-      x_BxLxD = Block(self.width, self.num_heads, self.mlp_ratio, self.dropout, self.dtype,
-                      self.attention_impl, self.pattern, name=f"block{i}")(x_BxLxD, mask_LxL, deterministic)
-    return nn.LayerNorm(dtype=self.dtype, name="ln_out")(x_BxLxD)
+      x = Block(self.width, self.num_heads, self.mlp_ratio, self.dropout, self.dtype, self.attention_impl,
+                self.pattern, name=f"block{i}")(x, mask_LxL, deterministic, shape[1] if rows else None)
+    return nn.LayerNorm(dtype=self.dtype, name="ln_out")(x).reshape(shape)

@@ -44,7 +44,7 @@ def global_norm(optim_cfg: ml_collections.ConfigDict, tree) -> jax.Array:
   """The Euclidean norm of every leaf together, as ``optim.clip_norm`` computes it: "leaves" (optax's: one
   sum of squares a leaf, then their sum; on a GPU one reduction kernel a leaf, 160 a step for the PushT
   policy) or "flat" (one reduction over the leaves' concatenation). The same number up to float32 rounding."""
-  how = optim_cfg.get("clip_norm", "leaves")
+  how = optim_cfg.get("clip_norm", "leaves")  # a config without the key predates "flat"
   if how == "leaves":
     return optax.tree.norm(tree)
   if how == "flat":

@@ -77,8 +77,9 @@ def base_config() -> ml_collections.ConfigDict:
   cfg.optim.warmup_steps = 500
   cfg.optim.schedule = "cosine"       # cosine | constant
   cfg.optim.grad_clip = 1.0
-  cfg.optim.clip_norm = "leaves"      # how the clip's global norm is reduced: leaves (optax's) | flat (one
-  #                                     reduction over all leaves; the same number up to float32 rounding)
+  cfg.optim.clip_norm = "flat"        # how the clip's global norm is reduced: flat (one reduction over all
+  #   leaves) | leaves (optax's, one a leaf); the same number up to float32 rounding; flat trained PushT's
+  #   step 4% faster on an H100 (84.1 against 80.7 steps/s, benchmarks/RESULTS.md)
 
   cfg.ema = ml_collections.ConfigDict()
   cfg.ema.enabled = True

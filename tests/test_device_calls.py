@@ -48,6 +48,7 @@ CASES = [(p.name, {}) for p in sorted(CALLS.glob("*.sh")) if p.name != "notebook
     ("latency_actor.sh", {"PARTS": "train"}),
     ("image_fast.sh", {"TRAIN": "0"}),
     ("latency_actor.sh", {"PARTS": "train_layout"}),
+    ("latency_actor.sh", {"PARTS": "train_rows"}),
     ("latency_actor.sh", {"PARTS": "image_gemm train train_flags"}),
 ]
 

@@ -163,6 +163,9 @@ python benchmarks/train_throughput.py --exp pusht $DATA --set model.residual_lay
   --dtypes bfloat16 --calls 30 --out $R/train_throughput_rows_pad.json
 python benchmarks/train_throughput.py --exp pusht $DATA --set model.residual_layout=rows --set model.head_width=256 \
   --dtypes bfloat16 --calls 30 --out $R/train_throughput_rows_hw256.json
+python benchmarks/train_throughput.py --exp pusht $DATA --set model.residual_layout=rows --set model.token_assembly=pad \
+  --set model.head_width=256 --set model.noise_per_step=False --dtypes bfloat16 --calls 30 \
+  --out $R/train_throughput_rows_pad_hw256_chunk.json  # beside 108.1 steps/s, the same levers without rows
 fi
 if want train_flags; then
 DATA=$PUSHT_LOWDIM_ANY

@@ -72,8 +72,11 @@ def test_chunked_and_cached_groups_equal_one_graph(tmp_path, monkeypatch):
   first = sweep.train_group(cfg, seeds, scalars, chunk=2, cache_dir=cache)  # 2 + 2 models, one compile
   assert first.variants == whole.variants and first.seconds["cached_models"] == 0
   assert first.commits == ("aaaa111",)
+  # atol 1e-5: two vmap widths compile into other CPU kernels, and Adam turns their float32 rounding in the
+  # near-zero gradients of the zero-initialised modulations into parameter differences of up to ~3e-6 in
+  # 10 steps; another model (seed or alpha) differs by 1e-2 or more
   chex.assert_trees_all_close(_without_key_bias(first.params_K), _without_key_bias(whole.params_K),
-                              rtol=1e-5, atol=1e-6)
+                              rtol=1e-5, atol=1e-5)
   np.testing.assert_allclose(first.loss_CxK, whole.loss_CxK, rtol=1e-5)
   files = sorted(cache.glob("group_*.msgpack"))
   assert len(files) == 2

@@ -60,8 +60,10 @@ def base_config() -> ml_collections.ConfigDict:
   #   (same parameters; gemm keeps a batch-1 call inside XLA's CUDA graphs, ejax/model/resnet.py)
   cfg.model.token_assembly = "concat"  # concat | pad: how the token sequence is built (the same numbers;
   #   policy_net.TOKEN_ASSEMBLIES)
-  cfg.model.residual_layout = "tokens"  # tokens | rows: the backbone's residual stream as (B, L, D) or as
-  #   (B*L, D) rows between the attention calls (the same numbers; transformer.RESIDUAL_LAYOUTS)
+  cfg.model.residual_layout = "rows"  # rows | tokens: the backbone's residual stream as (B*L, D) rows between
+  #   the attention calls or as (B, L, D) (the same numbers; transformer.RESIDUAL_LAYOUTS); rows halved the
+  #   GPU train step's transposing fusions and ran it 13% faster on an H100 (94.8 against 84.1 steps/s,
+  #   benchmarks/RESULTS.md)
 
   cfg.loss = ml_collections.ConfigDict()
   cfg.loss.alpha = 1.0

@@ -49,6 +49,7 @@ CASES = [(p.name, {}) for p in sorted(CALLS.glob("*.sh")) if p.name != "notebook
     ("image_fast.sh", {"TRAIN": "0"}),
     ("latency_actor.sh", {"PARTS": "train_layout"}),
     ("latency_actor.sh", {"PARTS": "train_rows"}),
+    ("latency_actor.sh", {"PARTS": "train_reduce"}),
     ("latency_actor.sh", {"PARTS": "image_gemm train train_flags"}),
 ]
 

@@ -119,13 +119,14 @@ def test_causal_attention_blocks_future_tokens():
 def test_attention_impls_share_parameters_and_outputs(pattern):
   """``attention_impl`` changes how attention is computed, not what: flax's parameters load unchanged and
   ``jax.nn.dot_product_attention`` (the XLA path; cuDNN's needs a GPU) and the fused Pallas stack (in
-  Pallas's interpreter here) give flax's z under every mask."""
-  nets = {impl: tiny_net(attention=pattern, attention_impl=impl) for impl in ("flax", "xla", "pallas")}
+  Pallas's interpreter here) and the broadcast-and-sum einsums (``reduce``) give flax's z under every mask."""
+  nets = {impl: tiny_net(attention=pattern, attention_impl=impl)
+          for impl in ("flax", "xla", "pallas", "reduce")}
   params = policy_net.init_params(nets["flax"], jax.random.key(0), obs_dim=4)
   obs = jax.random.normal(jax.random.key(1), (3, 2, 4))
   z = {impl: net.apply({"params": params}, obs, method=policy_net.PolicyNet.encode)
        for impl, net in nets.items()}
-  for impl in ("xla", "pallas"):
+  for impl in ("xla", "pallas", "reduce"):
     assert (jax.tree.structure(params)
             == jax.tree.structure(policy_net.init_params(nets[impl], jax.random.key(0), obs_dim=4)))
     np.testing.assert_allclose(z[impl], z["flax"], atol=2e-5)
@@ -149,7 +150,43 @@ def test_attention_impl_keeps_dropout_in_training():
   np.testing.assert_array_equal(z["pallas"], z["flax"])
 
 
-@pytest.mark.parametrize("choice", [("token_assembly", "pad", "stack"), ("residual_layout", "rows", "heads")])
+def test_broadcast_einsum_is_einsum():
+  """transformer.broadcast_einsum, on flax's two attention contractions and a plain matrix product, against
+  jnp.einsum at full precision; a bfloat16 pair gives bfloat16, summed in float32 (a bf16 running sum of
+  4,096 ones stops at 256)."""
+  q, k = (jax.random.normal(jax.random.key(i), (3, 5, 2, 4)) for i in (0, 1))
+  w = jax.random.normal(jax.random.key(2), (3, 2, 5, 5))
+  for subscripts, a, b in (("...qhd,...khd->...hqk", q, k), ("...hqk,...khd->...qhd", w, k),
+                           ("ij,jk->ik", q[0, 0], k[0, 0].T)):
+    np.testing.assert_allclose(transformer.broadcast_einsum(subscripts, a, b),
+                               jnp.einsum(subscripts, a, b, precision="highest"), rtol=1e-6, atol=2e-6)
+  ones = jnp.ones((1, 4096), jnp.bfloat16)
+  total = transformer.broadcast_einsum("ij,jk->ik", ones, ones.T)
+  assert total.dtype == jnp.bfloat16 and float(total[0, 0]) == 4096.0
+
+
+def test_reduce_attention_trains_as_flax_does():
+  """attention_impl=reduce is flax's attention with its einsums as broadcast sums: with dropout in training,
+  the same key draws the same masks (z and its gradient equal flax's up to float32 rounding; a mask drawn
+  otherwise would move z by O(1))."""
+  nets = {impl: tiny_net(attention="causal", attention_impl=impl, dropout=0.3) for impl in ("flax", "reduce")}
+  params = policy_net.init_params(nets["flax"], jax.random.key(0), obs_dim=4)
+  params = jax.tree.map(lambda p: p + 0.01, params)
+  obs = jax.random.normal(jax.random.key(1), (3, 2, 4))
+
+  def loss(p, net):
+    z = net.apply({"params": p}, obs, False, method=policy_net.PolicyNet.encode,
+                  rngs={"dropout": jax.random.key(2)})
+    return jnp.sum(jnp.sin(z)), z
+  grad = jax.jit(jax.value_and_grad(loss, has_aux=True), static_argnums=1)
+  (_, z_f), g_f = grad(params, nets["flax"])
+  (_, z_r), g_r = grad(params, nets["reduce"])
+  np.testing.assert_allclose(z_r, z_f, rtol=1e-5, atol=1e-5)
+  chex.assert_trees_all_close(g_r, g_f, rtol=1e-4, atol=1e-5)
+
+
+@pytest.mark.parametrize("choice", [("token_assembly", "concat", "pad", "stack"),
+                                    ("residual_layout", "tokens", "rows", "heads")])
 @pytest.mark.parametrize("dtype", ["float32", "bfloat16"])
 def test_layout_choices_give_the_same_numbers_and_gradients(dtype, choice):
   """model.token_assembly=pad builds the same token sequence another way, model.residual_layout=rows keeps the
@@ -158,10 +195,10 @@ def test_layout_choices_give_the_same_numbers_and_gradients(dtype, choice):
   gradient summed over B*L rows rather than over B and L); in bfloat16 z is the same up to where XLA rounds
   between its fusions (the same function compiled into other kernels); an unknown name lists the valid
   ones."""
-  key, other, bad = choice
+  key, default, other, bad = choice
+  assert {default, other} >= {_base.base_config().model[key]}  # the experiments' default is one of the two
   nets = {v: tiny_net(attention="causal", dropout=0.3, compute_dtype=dtype, **{key: v})
-          for v in (_base.base_config().model[key], other)}
-  default = _base.base_config().model[key]
+          for v in (default, other)}
   params = policy_net.init_params(nets[default], jax.random.key(0), obs_dim=4)
   assert jax.tree.structure(policy_net.init_params(nets[other], jax.random.key(0), obs_dim=4)) == \
       jax.tree.structure(params)

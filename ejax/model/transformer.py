@@ -16,21 +16,26 @@ Pre-LayerNorm blocks (as DP-T and GPT-2). Which token may attend to which is a c
 How the attention is computed at inference is another choice (``attention_impl``), with the same parameters
 (flax's ``MultiHeadDotProductAttention``: query/key/value/out), so any checkpoint runs under any of them:
 ``flax`` (flax's own einsums and softmax), ``xla`` or ``cudnn`` (``jax.nn.dot_product_attention``; ``cudnn``
-is one fused cuDNN kernel per layer on the GPU, bf16/fp16 only), or ``pallas``: not just the attention but the
-whole stack as Pallas kernels, four launches per block (``fused_transformer``; for batch-1 latency; batches
-above its ``MAX_BATCH`` take flax's path; ``PolicyNet`` runs its energy head as ``fused_head``'s kernels
-too). Training with dropout always takes flax's path:
+is one fused cuDNN kernel per layer on the GPU, bf16/fp16 only), ``reduce`` (flax's attention, dropout
+included, with its two einsums written as broadcast products summed over the contracted axis, in float32:
+for short sequences, 18 tokens here, XLA fuses each into one reduce kernel where the einsums became batched
+GEMMs of 18 x 18 tiles with transposes of their operands around them), or ``pallas``: not just the attention
+but the whole stack as Pallas kernels, four launches per block (``fused_transformer``; for batch-1 latency;
+batches above its ``MAX_BATCH`` take flax's path; ``PolicyNet`` runs its energy head as ``fused_head``'s
+kernels too). Training with dropout always takes flax's path (``reduce``'s is flax's, its einsums aside):
 ``jax.nn.dot_product_attention`` and the fused stack have no dropout.
 
 How the residual stream is shaped between the attention calls is a third (``residual_layout``, the same
-numbers, bit for bit in float32): ``tokens`` keeps it (B, L, D) as flax's modules take it; ``rows`` keeps it
-(B*L, D), so that the layer norms, the MLP, the residual adds and their dropout act on rows and only the
-attention sees (B, L, D). On a GPU XLA laid the (B, L, D) stream out token-major and batch-minor and
-transposed it around every GEMM (benchmarks/RESULTS.md, the train step's compiled module).
+numbers, bit for bit in float32): ``tokens`` keeps it (B, L, D) as flax's modules take it; ``rows`` (the
+experiments' default) keeps it (B*L, D), so that the layer norms, the MLP, the residual adds and their dropout
+act on rows and only the attention sees (B, L, D). On a GPU XLA laid the (B, L, D) stream out token-major and
+batch-minor and transposed it around every GEMM: 198 transposing fusions in the train step against 96 with
+rows, which ran it 13% faster on an H100 (benchmarks/RESULTS.md, "The residual stream as rows").
 """
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import flax.linen as nn
@@ -41,7 +46,7 @@ import numpy as np
 from ejax.model import fused_transformer
 
 ATTENTION_PATTERNS = ("full", "causal", "prefix", "dpt")
-ATTENTION_IMPLS = ("flax", "xla", "cudnn", "pallas")
+ATTENTION_IMPLS = ("flax", "xla", "cudnn", "pallas", "reduce")
 RESIDUAL_LAYOUTS = ("tokens", "rows")
 
 
@@ -67,6 +72,9 @@ def attention_fn(impl: str, pattern: str, dtype=jnp.float32):
     raise ValueError(f"unknown attention_impl {impl!r}; valid: {ATTENTION_IMPLS}")
   if impl in ("flax", "pallas"):  # pallas: flax's attention wherever the fused stack does not run
     return nn.dot_product_attention
+  if impl == "reduce":
+    return functools.partial(nn.dot_product_attention, qk_attn_weights_einsum=broadcast_einsum,
+                             attn_weights_value_einsum=broadcast_einsum)
   if impl == "cudnn" and jnp.dtype(dtype) == jnp.float32:
     raise ValueError("attention_impl='cudnn' needs model.compute_dtype bfloat16 (cuDNN's fused attention "
                      "has no float32 kernel)")
@@ -85,6 +93,24 @@ def attention_fn(impl: str, pattern: str, dtype=jnp.float32):
     return jax.nn.dot_product_attention(query, key, value, mask=mask,
                                         is_causal=pattern == "causal", implementation=impl)
   return fn
+
+
+def broadcast_einsum(subscripts: str, a: jax.Array, b: jax.Array, **_) -> jax.Array:
+  """``jnp.einsum(subscripts, a, b)`` for two operands with the same leading ``...`` axes, as the product of
+  the two broadcast against each other, summed over the contracted letters: no dot, so XLA fuses it into one
+  reduce kernel (the product is never stored). The product and the sum are float32, as a GEMM accumulates;
+  the result has the operands' promoted dtype."""
+  inputs, spec_out = subscripts.replace("...", "").split("->")
+  spec_a, spec_b = inputs.split(",")
+  contracted = "".join(c for c in spec_a if c in spec_b and c not in spec_out)
+  order = spec_out + contracted  # the product's trailing axes: the output's letters, then the summed ones
+
+  def lay_out(x, spec):  # x's letters moved into `order`'s order, a length-1 axis for each letter it lacks
+    lead = x.ndim - len(spec)
+    x = jnp.transpose(x, (*range(lead), *(lead + spec.index(c) for c in order if c in spec)))
+    return jnp.expand_dims(x, [lead + i for i, c in enumerate(order) if c not in spec])
+  prod = lay_out(a, spec_a).astype(jnp.float32) * lay_out(b, spec_b).astype(jnp.float32)
+  return jnp.sum(prod, axis=tuple(range(-len(contracted), 0))).astype(jnp.promote_types(a.dtype, b.dtype))
 
 
 class Block(nn.Module):

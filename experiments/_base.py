@@ -33,10 +33,8 @@ def base_config() -> ml_collections.ConfigDict:
   # attention, no dropout and decay on everything (benchmarks/RESULTS.md, "Heads and DP-T's recipe")
   cfg.model.dropout = 0.01
   cfg.model.attention = "causal"      # full | causal | prefix | dpt (ejax/model/transformer.py)
-  cfg.model.attention_impl = "reduce"  # reduce | flax | xla | cudnn | pallas: how it is computed (same
-  #   parameters; pallas: the stack and the energy head as Pallas kernels). reduce is flax's attention with
-  #   its two einsums as broadcast sums: a batch-1 call 0.448 / 0.564 / 0.518 ms against flax's 0.569 /
-  #   0.578 / 0.626 on one H100, the same chunk; the train step as fast (benchmarks/RESULTS.md)
+  cfg.model.attention_impl = "flax"   # flax | xla | cudnn | pallas: how it is computed (same parameters)
+  #   (pallas: the stack and the energy head as Pallas kernels, for batch-1 latency)
   cfg.model.encoder_hidden = ()
   cfg.model.head = "energy"           # energy | mse | diffusion
   cfg.model.head_depth = 3

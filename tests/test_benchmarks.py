@@ -12,7 +12,6 @@ import pytest
 from conftest import benchmark_script as script
 
 from ejax import config
-from experiments import _base
 
 LATENCY_SMOKE = ["--exp", "pusht:smoke", "--warmup-s", "0"]  # no seconds of warm-up: CPU timings mean nothing
 
@@ -68,7 +67,7 @@ def test_latency_actor_variants(tmp_path):
   assert [r["variant"] for r in rows] == ["actor", "actor_flat", "actor_const", "host"]
   assert all(r["profile"] is None for r in rows)
   assert all(r["compute_dtype"] == "bfloat16" and r["median_ms"] > 0 for r in rows)
-  assert all(r["attention_impl"] == _base.base_config().model.attention_impl for r in rows)
+  assert all(r["attention_impl"] == "flax" for r in rows)
 
 
 def test_latency_profile_names_the_model_scopes(tmp_path):

@@ -183,6 +183,11 @@ def test_reduce_attention_trains_as_flax_does():
   (_, z_r), g_r = grad(params, nets["reduce"])
   np.testing.assert_allclose(z_r, z_f, rtol=1e-5, atol=1e-5)
   chex.assert_trees_all_close(g_r, g_f, rtol=1e-4, atol=1e-5)
+  # and it is another program: the two attention einsums of each of the 2 layers are no dots (flax's MHA
+  # passes its own einsum arguments to attention_fn, which must not undo the choice)
+  dots = {impl: str(jax.make_jaxpr(jax.grad(loss, has_aux=True), static_argnums=1)(params, net))
+          .count("dot_general") for impl, net in nets.items()}
+  assert dots["flax"] - dots["reduce"] == 2 * 2 * 3, dots  # 2 einsums x 2 layers, forward and 2 in backward
 
 
 @pytest.mark.parametrize("choice", [("token_assembly", "concat", "pad", "stack"),

@@ -35,7 +35,6 @@ rows, which ran it 13% faster on an H100 (benchmarks/RESULTS.md, "The residual s
 
 from __future__ import annotations
 
-import functools
 from typing import Any
 
 import flax.linen as nn
@@ -73,8 +72,17 @@ def attention_fn(impl: str, pattern: str, dtype=jnp.float32):
   if impl in ("flax", "pallas"):  # pallas: flax's attention wherever the fused stack does not run
     return nn.dot_product_attention
   if impl == "reduce":
-    return functools.partial(nn.dot_product_attention, qk_attn_weights_einsum=broadcast_einsum,
-                             attn_weights_value_einsum=broadcast_einsum)
+    # flax's MHA passes only the arguments this signature names, its einsums among them (None unless set),
+    # so they are named here and replaced (a functools.partial's would be overridden by those Nones)
+    def reduce_fn(query, key, value, mask=None, dropout_rng=None, dropout_rate=0.0, broadcast_dropout=True,
+                  deterministic=False, dtype=None, precision=None, force_fp32_for_softmax=False,
+                  qk_attn_weights_einsum=None, attn_weights_value_einsum=None):
+      return nn.dot_product_attention(
+          query, key, value, mask=mask, dropout_rng=dropout_rng, dropout_rate=dropout_rate,
+          broadcast_dropout=broadcast_dropout, deterministic=deterministic, dtype=dtype, precision=precision,
+          force_fp32_for_softmax=force_fp32_for_softmax, qk_attn_weights_einsum=broadcast_einsum,
+          attn_weights_value_einsum=broadcast_einsum)
+    return reduce_fn
   if impl == "cudnn" and jnp.dtype(dtype) == jnp.float32:
     raise ValueError("attention_impl='cudnn' needs model.compute_dtype bfloat16 (cuDNN's fused attention "
                      "has no float32 kernel)")

@@ -177,10 +177,11 @@ python benchmarks/train_throughput.py --exp pusht $DATA --set model.attention_im
 python benchmarks/train_throughput.py --exp pusht $DATA --set model.attention_impl=reduce --set model.token_assembly=pad \
   --set model.head_width=256 --set model.noise_per_step=False --dtypes bfloat16 --calls 30 \
   --out $R/train_throughput_reduce_pad_hw256_chunk.json
-el "latency: batch 1, reduce beside flax, one process each"
-for impl in reduce flax; do
-  python benchmarks/latency.py --heads energy --dtypes bfloat16 --set model.attention_impl=$impl \
-    --variants actor_const --calls 1000 --out $R/latency_attn_$impl.json
+el "latency: batch 1, reduce and flax alternating, one process each (one program's median moved between 0.448 \
+  and 0.626 ms over six runs on one H100, 2026-12-24)"
+for run in reduce_1 flax_1 reduce_2 flax_2; do
+  python benchmarks/latency.py --heads energy --dtypes bfloat16 --set model.attention_impl=${run%_*} \
+    --variants actor_const --calls 1000 --out $R/latency_attn_$run.json
 done
 fi
 if want train_flags; then

@@ -32,6 +32,8 @@ def base_config() -> ml_collections.ConfigDict:
   # DP-T's recipe (causal mask, dropout 0.01, decay on kernels only): PushT score 0.669 vs 0.561 with full
   # attention, no dropout and decay on everything (benchmarks/RESULTS.md, "Heads and DP-T's recipe")
   cfg.model.dropout = 0.01
+  cfg.model.attention_dropout = None  # the rate on the attention weights; None: model.dropout (DP-T's one
+  #   rate); 0 lets training take attention_impl=xla|cudnn's fused path (ejax/model/transformer.py)
   cfg.model.attention = "causal"      # full | causal | prefix | dpt (ejax/model/transformer.py)
   cfg.model.attention_impl = "flax"   # flax | xla | cudnn | pallas: how it is computed (same parameters)
   #   (pallas: the stack and the energy head as Pallas kernels, for batch-1 latency)

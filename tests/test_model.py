@@ -150,6 +150,30 @@ def test_attention_impl_keeps_dropout_in_training():
   np.testing.assert_array_equal(z["pallas"], z["flax"])
 
 
+def test_attention_dropout_apart_from_the_residual_dropout():
+  """model.attention_dropout: None is model.dropout's rate (bit for bit the same z as naming it); 0 leaves the
+  residual dropout on and lets training take jax.nn.dot_product_attention (xla here, cuDNN on a GPU): the
+  same z as flax's attention at 0, fewer random draws than with attention dropout, and another z than that."""
+  def net(**kw):
+    return tiny_net(attention="causal", dropout=0.3, **kw)
+  params = jax.tree.map(lambda p: p + 0.01, policy_net.init_params(net(), jax.random.key(0), obs_dim=4))
+  obs = jax.random.normal(jax.random.key(1), (3, 2, 4))
+
+  def encode(n):
+    return n.apply({"params": params}, obs, False, method=policy_net.PolicyNet.encode,
+                   rngs={"dropout": jax.random.key(2)})
+  z_none, z_same = encode(net()), encode(net(attention_dropout=0.3))
+  np.testing.assert_array_equal(z_same, z_none)
+  z0_flax = encode(net(attention_dropout=0.0))
+  z0_xla = encode(net(attention_dropout=0.0, attention_impl="xla"))
+  np.testing.assert_allclose(z0_xla, z0_flax, atol=2e-5)
+  assert not np.allclose(z0_flax, z_none, atol=1e-2)   # the attention weights' dropout was on before
+  assert not np.allclose(z0_flax, encode(tiny_net(attention="causal", dropout=0.0)), atol=1e-2)  # residual on
+  draws = {k: str(jax.make_jaxpr(lambda n=n: encode(n))()).count("random_bits")
+           for k, n in (("none", net()), ("zero", net(attention_dropout=0.0, attention_impl="xla")))}
+  assert draws["zero"] < draws["none"], draws
+
+
 def test_broadcast_einsum_is_einsum():
   """transformer.broadcast_einsum, on flax's two attention contractions and a plain matrix product, against
   jnp.einsum at full precision; a bfloat16 pair gives bfloat16, summed in float32 (a bf16 running sum of

@@ -22,8 +22,11 @@ for short sequences, 18 tokens here, XLA fuses each into one reduce kernel where
 GEMMs of 18 x 18 tiles with transposes of their operands around them), or ``pallas``: not just the attention
 but the whole stack as Pallas kernels, four launches per block (``fused_transformer``; for batch-1 latency;
 batches above its ``MAX_BATCH`` take flax's path; ``PolicyNet`` runs its energy head as ``fused_head``'s
-kernels too). Training with dropout always takes flax's path (``reduce``'s is flax's, its einsums aside):
-``jax.nn.dot_product_attention`` and the fused stack have no dropout.
+kernels too). Training with attention dropout always takes flax's path (``reduce``'s is flax's, its einsums
+aside): ``jax.nn.dot_product_attention`` and the fused stack have no dropout. ``attention_dropout`` sets the
+rate on the attention weights apart from the residual stream's (None: the one ``dropout``, as DP-T); at 0,
+training with ``xla`` or ``cudnn`` runs ``jax.nn.dot_product_attention`` (on a GPU, cuDNN's fused forward and
+backward kernels) while the residual dropout stays.
 
 How the residual stream is shaped between the attention calls is a third (``residual_layout``, the same
 numbers, bit for bit in float32): ``tokens`` keeps it (B, L, D) as flax's modules take it; ``rows`` (the
@@ -129,6 +132,7 @@ class Block(nn.Module):
   dtype: Any = jnp.float32  # compute dtype; parameters stay float32
   attention_impl: str = "flax"
   pattern: str = "full"     # the mask's pattern, for the fused kernels (the mask itself is an argument)
+  attention_dropout: float | None = None  # on the attention weights; None: ``dropout``, DP-T's one rate
 
   @nn.compact
   def __call__(self, x_BxLxD, mask_LxL, deterministic: bool = True, seq_len: int | None = None):
@@ -136,7 +140,8 @@ class Block(nn.Module):
     def attend(h):
       h_BxLxD = h if seq_len is None else h.reshape(-1, seq_len, h.shape[-1])
       h_BxLxD = nn.MultiHeadDotProductAttention(
-          num_heads=self.num_heads, qkv_features=self.width, dropout_rate=self.dropout,
+          num_heads=self.num_heads, qkv_features=self.width,
+          dropout_rate=self.dropout if self.attention_dropout is None else self.attention_dropout,
           deterministic=deterministic, dtype=self.dtype,
           attention_fn=attention_fn(self.attention_impl, self.pattern, self.dtype),
           name="attn")(h_BxLxD, h_BxLxD, mask=mask_LxL[None, None])
@@ -161,6 +166,7 @@ class Transformer(nn.Module):
   attention_impl: str = "flax"
   pattern: str = "full"
   residual_layout: str = "tokens"  # RESIDUAL_LAYOUTS (module docstring)
+  attention_dropout: float | None = None  # None: ``dropout`` (Block)
 
   @nn.compact
   def __call__(self, x_BxLxD, mask_LxL, deterministic: bool = True):
@@ -175,5 +181,6 @@ class Transformer(nn.Module):
     x = x_BxLxD.reshape(-1, shape[-1]) if rows else x_BxLxD
     for i in range(self.depth):
       x = Block(self.width, self.num_heads, self.mlp_ratio, self.dropout, self.dtype, self.attention_impl,
-                self.pattern, name=f"block{i}")(x, mask_LxL, deterministic, shape[1] if rows else None)
+                self.pattern, self.attention_dropout,
+                name=f"block{i}")(x, mask_LxL, deterministic, shape[1] if rows else None)
     return nn.LayerNorm(dtype=self.dtype, name="ln_out")(x).reshape(shape)

@@ -33,9 +33,11 @@ def base_config() -> ml_collections.ConfigDict:
   # attention, no dropout and decay on everything (benchmarks/RESULTS.md, "Heads and DP-T's recipe")
   cfg.model.dropout = 0.01
   cfg.model.attention_dropout = None  # the rate on the attention weights; None: model.dropout (DP-T's one
-  #   rate); 0 lets training take attention_impl=xla|cudnn's fused path (ejax/model/transformer.py)
+  #   rate); at 0 training takes jax.nn.dot_product_attention too (attention_impl=cudnn: cuDNN's fused
+  #   kernels; ejax/model/transformer.py)
   cfg.model.attention = "causal"      # full | causal | prefix | dpt (ejax/model/transformer.py)
-  cfg.model.attention_impl = "flax"   # flax | xla | cudnn | pallas: how it is computed (same parameters)
+  cfg.model.attention_impl = "flax"   # flax | xla | cudnn | pallas | reduce: how it is computed (same
+  #   parameters; reduce: flax's attention with its einsums as broadcast sums)
   #   (pallas: the stack and the energy head as Pallas kernels, for batch-1 latency)
   cfg.model.encoder_hidden = ()
   cfg.model.head = "energy"           # energy | mse | diffusion

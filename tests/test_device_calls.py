@@ -51,6 +51,7 @@ CASES = [(p.name, {}) for p in sorted(CALLS.glob("*.sh")) if p.name != "notebook
     ("latency_actor.sh", {"PARTS": "train_rows"}),
     ("latency_actor.sh", {"PARTS": "train_reduce"}),
     ("latency_actor.sh", {"PARTS": "train_attn0"}),
+    ("latency_actor.sh", {"PARTS": "graphs graph_flags train_xla"}),
     ("pusht_full.sh", {"CALL_S": "0", "DIAGNOSE": "0", "TRAIN_S": "190",
                        "EXTRA": "--set model.attention_dropout=0 --set model.attention_impl=cudnn"}),
     ("latency_actor.sh", {"PARTS": "image_gemm train train_flags"}),

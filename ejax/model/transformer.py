@@ -17,9 +17,10 @@ How the attention is computed at inference is another choice (``attention_impl``
 (flax's ``MultiHeadDotProductAttention``: query/key/value/out), so any checkpoint runs under any of them:
 ``flax`` (flax's own einsums and softmax), ``xla`` or ``cudnn`` (``jax.nn.dot_product_attention``; ``cudnn``
 is one fused cuDNN kernel per layer on the GPU, bf16/fp16 only), ``reduce`` (flax's attention, dropout
-included, with its two einsums written as broadcast products summed over the contracted axis, in float32:
-for short sequences, 18 tokens here, XLA fuses each into one reduce kernel where the einsums became batched
-GEMMs of 18 x 18 tiles with transposes of their operands around them), or ``pallas``: not just the attention
+included, with its two einsums written as broadcast products summed over the contracted axis, in float32,
+meant for short sequences, 18 tokens here, where the einsums become batched GEMMs of 18 x 18 tiles with
+transposes around them; measured on an H100 XLA made the sums Triton softmax fusions and the train step ran
+14% slower than flax's, so it stays an option: benchmarks/RESULTS.md), or ``pallas``: not just the attention
 but the whole stack as Pallas kernels, four launches per block (``fused_transformer``; for batch-1 latency;
 batches above its ``MAX_BATCH`` take flax's path; ``PolicyNet`` runs its energy head as ``fused_head``'s
 kernels too). Training with attention dropout always takes flax's path (``reduce``'s is flax's, its einsums

@@ -5,8 +5,9 @@
     python benchmarks/latency.py --exp pusht_image --heads energy   # ResNet-18 on 2 frames + policy
 
 Median and p99 over ``calls`` device-synchronised calls after warm-up (per row at least 50 calls and at least
-``--warmup-s`` seconds of them, default 1), per head and compute dtype, with the parameter count. Random
-weights: latency does not depend on their values. The diffusion head is measured with both samplers,
+``--warmup-s`` seconds of them, default 1), per head and compute dtype, with the parameter count, and the
+same calls' mean time dispatched back to back, blocked on once (``pipelined_ms``: the host's issue rate).
+Random weights: latency does not depend on their values. The diffusion head is measured with both samplers,
 DDPM-100 (Diffusion Policy's PushT setting) and DDIM-10, one row each (``sampler``); the one-pass heads' rows
 say ``one-pass``. ``--profile DIR`` traces 20 more calls per row with
 ``jax.profiler`` (``ejax.profiling``): the costliest device ops, how many run per call, and the device's
@@ -54,6 +55,20 @@ def timed(fn, args_list, warmup: int = 50, warmup_s: float = 0.0) -> np.ndarray:
   return times
 
 
+def pipelined(fn, args_list) -> float:
+  """Seconds per call of ``fn(*args)`` over ``args_list`` dispatched back to back and blocked on once, at
+  the end (after one blocked call): the rate the host issues calls at, or the device runs them, whichever is
+  slower. Beside the blocked median it parts the host's dispatch from the round trip: a pipelined time near
+  the device's time and well under the median means the call waits on its synchronisation, one near the
+  median means the host's dispatch is the call."""
+  jax.block_until_ready(fn(*args_list[0]))
+  t0, out = time.perf_counter(), None
+  for args in args_list:
+    out = fn(*args)
+  jax.block_until_ready(out)
+  return (time.perf_counter() - t0) / len(args_list)
+
+
 def _stats(times: np.ndarray, warmup_s: float) -> dict:
   return {"calls": len(times), "warmup_s": warmup_s, "median_ms": float(np.median(times) * 1e3),
           "p99_ms": float(np.quantile(times, 0.99) * 1e3), "xla_flags": os.environ.get("XLA_FLAGS", "")}
@@ -90,6 +105,7 @@ def measure(cfg, calls: int, variants=("jit",), profile_dir: pathlib.Path | None
   for variant in variants:
     fn, args_list, hlo = _call(variant, cfg, pol, params, net_obs, env_obs, calls)
     times = timed(fn, args_list, warmup_s=warmup_s)
+    pipelined_ms = pipelined(fn, args_list) * 1e3
     prof = None
     if profile_dir is not None:
       name = f"{cfg.model.head}-{sampler}-{cfg.model.compute_dtype}-{variant}-{impl}"
@@ -99,7 +115,8 @@ def measure(cfg, calls: int, variants=("jit",), profile_dir: pathlib.Path | None
     rows.append({"profile": prof, "head": cfg.model.head, "sampler": sampler, "variant": variant,
                  "attention_impl": impl, "compute_dtype": cfg.model.compute_dtype,
                  "params": policy_net.count_params(params),
-                 **_stats(times, warmup_s), "chunk": [cfg.data.horizon, action_dim],
+                 **_stats(times, warmup_s), "pipelined_ms": pipelined_ms,
+                 "chunk": [cfg.data.horizon, action_dim],
                  "executable_actions": cfg.data.n_action_steps, **impl_info})
   return rows
 
@@ -158,8 +175,10 @@ def floor(calls: int, warmup_s: float = 0.0) -> dict:
   """The launch floor: one jitted elementwise op on a (1, 2, 20) array, blocked on."""
   x = jnp.ones((1, 2, 20))
   fn = jax.jit(lambda z: z * 2.0)
+  args_list = [(x,)] * calls
   return {"head": "none", "sampler": "floor", "variant": "floor", "compute_dtype": "float32", "params": 0,
-          **_stats(timed(fn, [(x,)] * calls, warmup_s=warmup_s), warmup_s)}
+          **_stats(timed(fn, args_list, warmup_s=warmup_s), warmup_s),
+          "pipelined_ms": pipelined(fn, args_list) * 1e3}
 
 
 def parse_args(argv=None) -> argparse.Namespace:
@@ -181,7 +200,8 @@ def main(argv=None) -> int:
   started = report.git_commit()  # the commit this run started from
   args = parse_args(argv)
   rows = [floor(args.calls, args.warmup_s)]
-  print(f"launch floor: median {rows[0]['median_ms']:.3f} ms", flush=True)
+  print(f"launch floor: median {rows[0]['median_ms']:.3f} ms, pipelined {rows[0]['pipelined_ms']:.3f} ms",
+        flush=True)
   for head in args.heads:
     for sampler in DIFFUSION_SAMPLERS if head == "diffusion" else ([],):
       for dtype in args.dtypes:
@@ -191,7 +211,8 @@ def main(argv=None) -> int:
           rows.append(r)
           print(f"{head:9s} {r['sampler']:9s} {dtype:9s} {r['variant']:10s} {r['attention_impl']:5s} "
                 f"{r['params'] / 1e6:6.2f} M "
-                f"params: median {r['median_ms']:.3f} ms, p99 {r['p99_ms']:.3f} ms", flush=True)
+                f"params: median {r['median_ms']:.3f} ms, p99 {r['p99_ms']:.3f} ms, "
+                f"pipelined {r['pipelined_ms']:.3f} ms", flush=True)
   report.write_benchmark(args.out, rows, "benchmarks/latency.py", sys.argv[1:], commit=started, batch=1)
   return 0
 

@@ -33,6 +33,7 @@ def test_latency_rows_per_head_and_sampler(tmp_path):
       ("diffusion", "ddim-10", "jit")]
   assert all(r["params"] > 0 and 0 < r["median_ms"] <= r["p99_ms"] and r["calls"] == 5 for r in rows)
   assert all(r["warmup_s"] == 0 for r in [floor, *rows])
+  assert all(r["pipelined_ms"] > 0 for r in [floor, *rows])
   assert rows[0]["chunk"] == [16, 2] and rows[0]["executable_actions"] == 8
 
 
@@ -46,6 +47,17 @@ def test_latency_warms_up_for_its_calls_and_its_seconds():
   t0 = time.perf_counter()
   script("latency").timed(fn, args, warmup=1, warmup_s=0.05)
   assert time.perf_counter() - t0 >= 0.05 and len(calls) > 1 + 3
+
+
+def test_latency_pipelined_dispatches_every_call_once_and_blocks_on_the_last(monkeypatch):
+  calls, blocked = [], []
+  fn = lambda i: calls.append(i) or jax.numpy.full((), i)  # noqa: E731
+  args = [(i,) for i in range(3)]
+  real_block = jax.block_until_ready
+  monkeypatch.setattr(jax, "block_until_ready", lambda x: blocked.append(int(x)) or real_block(x))
+  assert script("latency").pipelined(fn, args) > 0
+  assert calls == [0, 0, 1, 2]  # one blocked call first, then every argument once
+  assert blocked == [0, 2]      # blocked on the first call's result and on the last's only
 
 
 def test_latency_of_the_backbone_denoiser_names_it(tmp_path):

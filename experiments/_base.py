@@ -36,8 +36,9 @@ def base_config() -> ml_collections.ConfigDict:
   #   rate); at 0 training takes jax.nn.dot_product_attention too (attention_impl=cudnn: cuDNN's fused
   #   kernels, 6% slower than flax's for 18 tokens on an H100; ejax/model/transformer.py)
   cfg.model.attention = "causal"      # full | causal | prefix | dpt (ejax/model/transformer.py)
-  cfg.model.attention_impl = "flax"   # flax | xla | cudnn | pallas | reduce: how it is computed (same
-  #   parameters; reduce: flax's attention with its einsums as broadcast sums, 14% slower to train)
+  cfg.model.attention_impl = "flax"   # flax | xla | cudnn | pallas | reduce | short: how it is computed (same
+  #   parameters; reduce: flax's attention with its einsums as broadcast sums, 14% slower to train;
+  #   short: one Pallas kernel per (sequence, head) forward and backward, flax's dropout; not yet timed)
   #   (pallas: the stack and the energy head as Pallas kernels, for batch-1 latency)
   cfg.model.encoder_hidden = ()
   cfg.model.head = "energy"           # energy | mse | diffusion

@@ -119,14 +119,15 @@ def test_causal_attention_blocks_future_tokens():
 def test_attention_impls_share_parameters_and_outputs(pattern):
   """``attention_impl`` changes how attention is computed, not what: flax's parameters load unchanged and
   ``jax.nn.dot_product_attention`` (the XLA path; cuDNN's needs a GPU) and the fused Pallas stack (in
-  Pallas's interpreter here) and the broadcast-and-sum einsums (``reduce``) give flax's z under every mask."""
+  Pallas's interpreter here) and the broadcast-and-sum einsums (``reduce``) and the short-sequence kernels
+  (``short``, interpreted) give flax's z under every mask."""
   nets = {impl: tiny_net(attention=pattern, attention_impl=impl)
-          for impl in ("flax", "xla", "pallas", "reduce")}
+          for impl in ("flax", "xla", "pallas", "reduce", "short")}
   params = policy_net.init_params(nets["flax"], jax.random.key(0), obs_dim=4)
   obs = jax.random.normal(jax.random.key(1), (3, 2, 4))
   z = {impl: net.apply({"params": params}, obs, method=policy_net.PolicyNet.encode)
        for impl, net in nets.items()}
-  for impl in ("xla", "pallas", "reduce"):
+  for impl in ("xla", "pallas", "reduce", "short"):
     assert (jax.tree.structure(params)
             == jax.tree.structure(policy_net.init_params(nets[impl], jax.random.key(0), obs_dim=4)))
     np.testing.assert_allclose(z[impl], z["flax"], atol=2e-5)

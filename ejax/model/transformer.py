@@ -20,14 +20,16 @@ is one fused cuDNN kernel per layer on the GPU, bf16/fp16 only), ``reduce`` (fla
 included, with its two einsums written as broadcast products summed over the contracted axis, in float32,
 meant for short sequences, 18 tokens here, where the einsums become batched GEMMs of 18 x 18 tiles with
 transposes around them; measured on an H100 XLA made the sums Triton softmax fusions and the train step ran
-14% slower than flax's, so it stays an option: benchmarks/RESULTS.md), or ``pallas``: not just the attention
+14% slower than flax's, so it stays an option: benchmarks/RESULTS.md), ``short`` (``short_attention``: one
+Pallas kernel per (sequence, head) forward and one backward, the scores kept in registers, flax's dropout
+mask drawn the same way; for training on short sequences), or ``pallas``: not just the attention
 but the whole stack as Pallas kernels, four launches per block (``fused_transformer``; for batch-1 latency;
 batches above its ``MAX_BATCH`` take flax's path; ``PolicyNet`` runs its energy head as ``fused_head``'s
-kernels too). Training with attention dropout always takes flax's path (``reduce``'s is flax's, its einsums
-aside): ``jax.nn.dot_product_attention`` and the fused stack have no dropout. ``attention_dropout`` sets the
-rate on the attention weights apart from the residual stream's (None: the one ``dropout``, as DP-T); at 0,
-training with ``xla`` or ``cudnn`` runs ``jax.nn.dot_product_attention`` (on a GPU, cuDNN's fused forward and
-backward kernels) while the residual dropout stays.
+kernels too). Training with attention dropout takes flax's path under the others (``reduce``'s is flax's,
+its einsums aside): ``jax.nn.dot_product_attention`` and the fused stack have no dropout.
+``attention_dropout`` sets the rate on the attention weights apart from the residual stream's (None: the one
+``dropout``, as DP-T); at 0, training with ``xla`` or ``cudnn`` runs ``jax.nn.dot_product_attention`` (on a
+GPU, cuDNN's fused forward and backward kernels) while the residual dropout stays.
 
 How the residual stream is shaped between the attention calls is a third (``residual_layout``, the same
 numbers, bit for bit in float32): ``tokens`` keeps it (B, L, D) as flax's modules take it; ``rows`` (the
@@ -46,10 +48,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ejax.model import fused_transformer
+from ejax.model import fused_transformer, short_attention
 
 ATTENTION_PATTERNS = ("full", "causal", "prefix", "dpt")
-ATTENTION_IMPLS = ("flax", "xla", "cudnn", "pallas", "reduce")
+ATTENTION_IMPLS = ("flax", "xla", "cudnn", "pallas", "reduce", "short")
 RESIDUAL_LAYOUTS = ("tokens", "rows")
 
 
@@ -87,6 +89,16 @@ def attention_fn(impl: str, pattern: str, dtype=jnp.float32):
           force_fp32_for_softmax=force_fp32_for_softmax, qk_attn_weights_einsum=broadcast_einsum,
           attn_weights_value_einsum=broadcast_einsum)
     return reduce_fn
+  if impl == "short":
+    def short_fn(query, key, value, mask=None, dropout_rng=None, dropout_rate=0.0, broadcast_dropout=True,
+                 deterministic=False, dtype=None, precision=None):
+      args = dict(mask=mask, dropout_rng=dropout_rng, dropout_rate=dropout_rate,
+                  broadcast_dropout=broadcast_dropout, deterministic=deterministic, dtype=dtype,
+                  precision=precision)
+      if short_attention.supports(query, mask, not deterministic and dropout_rate > 0.0, broadcast_dropout):
+        return short_attention.attention(query, key, value, **args)
+      return nn.dot_product_attention(query, key, value, **args)  # a per-sequence mask: flax's path
+    return short_fn
   if impl == "cudnn" and jnp.dtype(dtype) == jnp.float32:
     raise ValueError("attention_impl='cudnn' needs model.compute_dtype bfloat16 (cuDNN's fused attention "
                      "has no float32 kernel)")

@@ -7,7 +7,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import OPTIMISED
+from conftest import OPTIMISED, env_jit
 
 from envs.pusht import seeds
 
@@ -55,7 +55,7 @@ def test_nonfinite_ends_as_failure_keeping_last_finite_state(pusht_jit):
 def test_jit_vmap_1024_envs_300_steps(pusht_env):
   n_envs, n_steps = 1024, 150  # run twice: 300 steps, one trace
   key_reset, key_act = jax.random.split(jax.random.key(0))
-  state = jax.jit(jax.vmap(pusht_env.reset))(jax.random.split(key_reset, n_envs))
+  state = env_jit(pusht_env, jax.vmap(pusht_env.reset))(jax.random.split(key_reset, n_envs))
   # Random targets wandering around the workspace; env 0 is fed NaN from step 50 (must not poison others).
   act_TxBx2 = jax.random.uniform(key_act, (n_steps, n_envs, 2), minval=20.0, maxval=490.0)
   act_TxBx2 = act_TxBx2.at[50:, 0, 0].set(jnp.nan)

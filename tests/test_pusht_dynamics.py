@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import env_jit
 
 from envs.pusht import fidelity, physics
 
@@ -73,7 +73,8 @@ def test_mjx_substep_matches_mj_step(pusht_env):
   mj_data.qvel[:] = [30.0, 60.0, 0.0, 0.0, 0.0]
   data = pusht_env._data0.replace(qpos=jnp.asarray(mj_data.qpos, jnp.float32),
                                   qvel=jnp.asarray(mj_data.qvel, jnp.float32))
-  data = jax.jit(physics.step, static_argnums=3)(pusht_env.mjx_model, data, jnp.array([250.0, 330.0]), 1)
+  data = env_jit(pusht_env, physics.step, static_argnums=3)(pusht_env.mjx_model, data,
+                                                         jnp.array([250.0, 330.0]), 1)
   physics.cpu_step(pusht_env.mj_model, mj_data, [250.0, 330.0], n_substeps=1)
   np.testing.assert_allclose(np.asarray(data.qpos), mj_data.qpos, atol=2e-3)
   np.testing.assert_allclose(np.asarray(data.qvel), mj_data.qvel, rtol=1e-3, atol=2e-2)

@@ -29,7 +29,8 @@ def test_coverage_matches_gym_pusht_on_1000_poses(pusht_reference):
 
 
 def test_coverage_reward_edge_cases():
-  cov = jax.vmap(geometry.coverage)(jnp.array([[256.0, 256.0, np.pi / 4], [60.0, 60.0, 0.0]]))
+  # jitted: op by op, the polygon clipping compiled ~150 one-op graphs (10 s of this test's 19 s)
+  cov = jax.jit(jax.vmap(geometry.coverage))(jnp.array([[256.0, 256.0, np.pi / 4], [60.0, 60.0, 0.0]]))
   np.testing.assert_allclose(np.asarray(cov), [1.0, 0.0], atol=1e-6)
   np.testing.assert_allclose(np.asarray(geometry.reward_from_coverage(jnp.array([0.5, 0.95, 1.0]))),
                              [0.5 / 0.95, 1.0, 1.0], rtol=1e-6)

@@ -8,6 +8,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import env_jit
 
 from ejax import config, datasets, evaluate, policy, train
 from ejax.data import zarr_replay
@@ -68,7 +69,7 @@ def test_checkpoint_rebuilds_the_image_policy(trained):
   pol, params, _ = policy.load(workdir)
   assert pol.image_key == "pixels" and pol.net.image_crop == (84, 84)
   env = evaluate.make_env(cfg)
-  state = jax.jit(jax.vmap(env.reset_to))(jnp.asarray(evaluate.initial_states(2)))
+  state = env_jit(env, jax.vmap(env.reset_to))(jnp.asarray(evaluate.initial_states(2)))
   obs = pol.obs_vector(state.obs)
   assert obs["image"].shape == (2, 96, 96, 3) and obs["image"].dtype == jnp.uint8
   hist = jax.tree.map(lambda x: jnp.repeat(x[:, None], 2, axis=1), obs)
@@ -89,7 +90,7 @@ def test_checkpoint_runs_with_its_convolutions_as_gemms(trained, capsys):
   assert rec_g["config"]["model"]["image_conv_impl"] == "xla"  # the record keeps the saving run's config
   jax.tree.map(np.testing.assert_array_equal, params, params_g)
   env = evaluate.make_env(cfg)
-  state = jax.jit(jax.vmap(env.reset_to))(jnp.asarray(evaluate.initial_states(2)))
+  state = env_jit(env, jax.vmap(env.reset_to))(jnp.asarray(evaluate.initial_states(2)))
   hist = jax.tree.map(lambda x: jnp.repeat(x[:, None], 2, axis=1), pol.obs_vector(state.obs))
   want = jax.jit(pol.sample_chunk)(params, hist, jax.random.key(0))
   np.testing.assert_allclose(jax.jit(pol_g.sample_chunk)(params, hist, jax.random.key(0)), want,

@@ -1,9 +1,12 @@
 """PushT's mirror symmetry (envs.pusht.mirror) and the pusht_mirror data augmentation that uses it."""
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import env_jit
 
 from ejax.data import augment, lowdim
 from envs.pusht import geometry, mirror
@@ -62,7 +65,7 @@ def test_mjx_dynamics_commute_with_the_mirror(pusht_env, pusht_zarr):
   init_2x5 = jnp.asarray(np.stack([state[0], mirror.mirror_state(state[0])]), jnp.float32)
   act_Tx2x2 = jnp.asarray(np.stack([action, mirror.mirror_xy(action)], 1), jnp.float32)
 
-  @jax.jit
+  @functools.partial(env_jit, pusht_env)
   def run(init_2x5, act_Tx2x2):
     # legacy=False: the block's origin exactly where the state says (DP's legacy reset order shifts it by a
     # rotation about the centre of gravity, so a mirrored reset vector is not the mirrored scene)

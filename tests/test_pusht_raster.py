@@ -7,6 +7,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import zarr
+from conftest import env_jit
 
 from envs.pusht import env as pusht_env
 from envs.pusht import raster, render
@@ -66,7 +67,7 @@ def test_anti_aliased_edge_blends():
 def test_env_pixels_obs_equals_render():
   env = pusht_env.PushT(pixels=True)
   assert env.observation_shapes["pixels"] == (96, 96, 3)
-  state = jax.jit(env.reset_to)(jnp.asarray([120.0, 300.0, 250.0, 250.0, 0.5]))
+  state = env_jit(env, env.reset_to)(jnp.asarray([120.0, 300.0, 250.0, 250.0, 0.5]))
   pixels = np.asarray(state.obs["pixels"])
   assert pixels.shape == (96, 96, 3) and pixels.dtype == np.uint8
   np.testing.assert_array_equal(pixels, np.asarray(raster.render(state.obs["state"])))

@@ -14,6 +14,11 @@ def head(impl="flax", dtype=jnp.float32, **kw):
   return energy_head.EnergyHead(action_dim=2, depth=2, width=64, dtype=dtype, impl=impl, **kw)
 
 
+def run(h, params, z, noise):
+  """``h``'s actions, jitted (op by op, Pallas's interpreter compiled each step of the kernels alone)."""
+  return jax.jit(lambda p, z, n: h.apply({"params": p}, z, n))(params, z, noise)
+
+
 @pytest.fixture(scope="module")
 def setup():
   z_1xBxHxD = jax.random.normal(jax.random.key(0), (1, 2, 16, 32))
@@ -32,8 +37,8 @@ def four_column_blocks(monkeypatch):
 def test_fused_head_is_flax_head(setup, per_step):
   z, noise, params = setup
   noise = noise if per_step else noise[:, :, :1]  # one draw per chunk, broadcast over its 16 steps
-  want = head().apply({"params": params}, z, noise)
-  got = head("pallas").apply({"params": params}, z, noise)
+  want = run(head(), params, z, noise)
+  got = run(head("pallas"), params, z, noise)
   assert got.shape == want.shape == (3, 2, 16, 2) and got.dtype == jnp.float32
   np.testing.assert_allclose(got, want, atol=2e-5)
   # the noise reaches every sample: S draws, S different actions
@@ -42,9 +47,9 @@ def test_fused_head_is_flax_head(setup, per_step):
 
 def test_fused_head_in_bf16_is_as_close_to_fp32_as_flax_bf16(setup):
   z, noise, params = setup
-  exact = head().apply({"params": params}, z, noise)
-  flax_err = jnp.abs(head(dtype=jnp.bfloat16).apply({"params": params}, z, noise) - exact).max()
-  fused_err = jnp.abs(head("pallas", jnp.bfloat16).apply({"params": params}, z, noise) - exact).max()
+  exact = run(head(), params, z, noise)
+  flax_err = jnp.abs(run(head(dtype=jnp.bfloat16), params, z, noise) - exact).max()
+  fused_err = jnp.abs(run(head("pallas", jnp.bfloat16), params, z, noise) - exact).max()
   assert 0 < float(fused_err) <= float(flax_err) * 1.5
 
 
@@ -54,7 +59,7 @@ def test_fused_head_gradient_is_flax_gradient(setup):
   def loss(impl):
     return lambda p, z: jnp.sum(jnp.sin(head(impl).apply({"params": p}, z, noise)))
 
-  want = jax.grad(loss("flax"), argnums=(0, 1))(params, z)
+  want = jax.jit(jax.grad(loss("flax"), argnums=(0, 1)))(params, z)
   got = jax.jit(jax.grad(loss("pallas"), argnums=(0, 1)))(params, z)
   jax.tree.map(lambda a, b: np.testing.assert_allclose(a, b, atol=5e-5), got, want)
 
@@ -68,11 +73,10 @@ def test_when_the_fused_head_is_taken(setup, monkeypatch):
                       or real(*a, **k))
   many = jnp.broadcast_to(noise[:1], (fused_head.MAX_ROWS // 32 + 1, 2, 16, 8))  # 288 rows
   for n in (noise, many):
-    np.testing.assert_allclose(head("pallas").apply({"params": params}, z, n),
-                               head().apply({"params": params}, z, n), atol=2e-5)
+    np.testing.assert_allclose(run(head("pallas"), params, z, n), run(head(), params, z, n), atol=2e-5)
   assert calls == [96]
   monkeypatch.setenv("EJAX_PALLAS_HEAD", "0")
-  head("pallas").apply({"params": params}, z, noise)
+  run(head("pallas"), params, z, noise)
   assert calls == [96]
   monkeypatch.delenv("EJAX_PALLAS_HEAD")
   concat = head("pallas", conditioning="concat")
@@ -87,12 +91,15 @@ def test_policy_net_under_pallas_runs_the_fused_head(monkeypatch):
   monkeypatch.setattr(fused_head, "apply", lambda *a, **k: calls.append(a[2].shape) or real(*a, **k))
   net = policy_net.PolicyNet(action_dim=2, width=32, depth=2, num_heads=2, head_width=64, noise_dim=8,
                              attention_impl="pallas")
-  params = perturbed(policy_net.init_params(net, jax.random.key(0), obs_dim=5))
+  params = perturbed(jax.jit(lambda k: policy_net.init_params(net, k, obs_dim=5))(jax.random.key(0)))
   obs_BxTxO = jax.random.normal(jax.random.key(2), (1, 2, 5))
-  got = policy_net.sample(net, params, obs_BxTxO, jax.random.key(3), 2, "uniform_half")
+
+  def sample(n):  # jitted (op by op, Pallas's interpreter compiled each step of the kernels alone)
+    return jax.jit(lambda p, o, k: policy_net.sample(n, p, o, k, 2, "uniform_half"))(params, obs_BxTxO,
+                                                                                     jax.random.key(3))
+  got = sample(net)
   assert calls == [(2, 1, 16, 8)]
-  want = policy_net.sample(net.clone(attention_impl="flax"), params, obs_BxTxO, jax.random.key(3), 2,
-                           "uniform_half")
+  want = sample(net.clone(attention_impl="flax"))
   assert got.shape == (2, 1, 16, 2)
   np.testing.assert_allclose(got, want, atol=2e-5)
 

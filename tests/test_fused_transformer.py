@@ -15,6 +15,11 @@ def stacks(impl, dtype=jnp.float32):
                                  attention_impl=impl)
 
 
+def run(impl, params, x_BxLxD, mask_LxL, dtype=jnp.float32):
+  """The stack's output, jitted (op by op, Pallas's interpreter compiled each step of the kernels alone)."""
+  return jax.jit(lambda p, x, m: stacks(impl, dtype).apply({"params": p}, x, m))(params, x_BxLxD, mask_LxL)
+
+
 @pytest.fixture(scope="module")
 def setup():
   x_BxLxD = jax.random.normal(jax.random.key(0), (3, 18, 32))  # 18 tokens: padded to 32 inside
@@ -31,14 +36,15 @@ def test_fused_stack_is_flax_stack(setup, pattern, layout, monkeypatch):
   monkeypatch.setenv("EJAX_PALLAS_MLP_CHUNK", "32")
   x_BxLxD, params = setup
   mask_LxL = transformer.attention_mask(pattern, 2, 16)
-  want = stacks("flax").apply({"params": params}, x_BxLxD, mask_LxL)
-  got = stacks("pallas").apply({"params": params}, x_BxLxD, mask_LxL)
+  want = run("flax", params, x_BxLxD, mask_LxL)
+  got = run("pallas", params, x_BxLxD, mask_LxL)
   np.testing.assert_allclose(got, want, atol=2e-5)
-  ref = fused_transformer.reference(fused_transformer.pack(params, 2, jnp.float32), x_BxLxD, mask_LxL)
+  ref = jax.jit(lambda p, x, m: fused_transformer.reference(fused_transformer.pack(p, 2, jnp.float32), x, m))(
+      params, x_BxLxD, mask_LxL)
   np.testing.assert_allclose(ref, want, atol=2e-5)
   # the mask reaches the kernel: the first token, which sees only itself under causal, differs from full
   if pattern == "causal":
-    full = stacks("pallas").apply({"params": params}, x_BxLxD, transformer.attention_mask("full", 2, 16))
+    full = run("pallas", params, x_BxLxD, transformer.attention_mask("full", 2, 16))
     assert float(jnp.abs(full[:, 0] - got[:, 0]).max()) > 1e-2
 
 
@@ -46,9 +52,9 @@ def test_fused_stack_in_bf16_is_as_close_to_fp32_as_flax_bf16(setup):
   """bf16 matmul inputs, fp32 residual stream: no farther from the fp32 result than flax's own bf16 stack."""
   x_BxLxD, params = setup
   mask_LxL = transformer.attention_mask("dpt", 2, 16)
-  exact = stacks("flax").apply({"params": params}, x_BxLxD, mask_LxL)
-  flax_err = jnp.abs(stacks("flax", jnp.bfloat16).apply({"params": params}, x_BxLxD, mask_LxL) - exact).max()
-  fused = stacks("pallas", jnp.bfloat16).apply({"params": params}, x_BxLxD, mask_LxL)
+  exact = run("flax", params, x_BxLxD, mask_LxL)
+  flax_err = jnp.abs(run("flax", params, x_BxLxD, mask_LxL, jnp.bfloat16) - exact).max()
+  fused = run("pallas", params, x_BxLxD, mask_LxL, jnp.bfloat16)
   assert fused.dtype == jnp.bfloat16
   assert 0 < float(jnp.abs(fused - exact).max()) <= float(flax_err) * 1.5
 
@@ -60,7 +66,7 @@ def test_fused_stack_gradient_is_flax_gradient(setup):
   def loss(impl):
     return lambda p, x: jnp.sum(jnp.sin(stacks(impl).apply({"params": p}, x, mask_LxL)))
 
-  want = jax.grad(loss("flax"), argnums=(0, 1))(params, x_BxLxD)
+  want = jax.jit(jax.grad(loss("flax"), argnums=(0, 1)))(params, x_BxLxD)
   got = jax.jit(jax.grad(loss("pallas"), argnums=(0, 1)))(params, x_BxLxD)
   jax.tree.map(lambda a, b: np.testing.assert_allclose(a, b, atol=5e-5), got, want)
 
@@ -69,13 +75,17 @@ def test_policy_net_with_fused_stack_draws_the_same_chunks():
   """PolicyNet(attention_impl='pallas'): same parameters (init under either), same chunk for the same key."""
   net = policy_net.PolicyNet(action_dim=2, width=32, depth=2, num_heads=2, head_width=32, noise_dim=8,
                              attention="dpt", attention_impl="pallas")
-  params = perturbed(policy_net.init_params(net, jax.random.key(0), obs_dim=5))
+  params = perturbed(jax.jit(lambda k: policy_net.init_params(net, k, obs_dim=5))(jax.random.key(0)))
   flax_net = net.clone(attention_impl="flax")
-  assert jax.tree.map(jnp.shape, params) == jax.tree.map(
-      jnp.shape, policy_net.init_params(flax_net, jax.random.key(0), obs_dim=5))
+  assert jax.tree.map(jnp.shape, params) == jax.tree.map(  # (its shapes: nothing to compile)
+      lambda x: x.shape, jax.eval_shape(lambda k: policy_net.init_params(flax_net, k, obs_dim=5),
+                                        jax.random.key(0)))
   obs_BxTxO = jax.random.normal(jax.random.key(2), (4, 2, 5))
-  got = policy_net.sample(net, params, obs_BxTxO, jax.random.key(3), 3, "uniform_half")
-  want = policy_net.sample(flax_net, params, obs_BxTxO, jax.random.key(3), 3, "uniform_half")
+
+  def sample(n):  # jitted (op by op, Pallas's interpreter compiled each step of the kernels alone)
+    return jax.jit(lambda p, o, k: policy_net.sample(n, p, o, k, 3, "uniform_half"))(params, obs_BxTxO,
+                                                                                     jax.random.key(3))
+  got, want = sample(net), sample(flax_net)
   assert got.shape == (3, 4, 16, 2)
   np.testing.assert_allclose(got, want, atol=2e-5)
 
@@ -98,8 +108,8 @@ def test_batches_above_max_batch_take_flax_path(setup, monkeypatch):
   mask_LxL = transformer.attention_mask("causal", 2, 16)
   for batch in (fused_transformer.MAX_BATCH, fused_transformer.MAX_BATCH + 1):
     x_BxLxD = jax.random.normal(jax.random.key(batch), (batch, 18, 32))
-    got = stacks("pallas").apply({"params": params}, x_BxLxD, mask_LxL)
-    np.testing.assert_allclose(got, stacks("flax").apply({"params": params}, x_BxLxD, mask_LxL), atol=2e-5)
+    got = run("pallas", params, x_BxLxD, mask_LxL)
+    np.testing.assert_allclose(got, run("flax", params, x_BxLxD, mask_LxL), atol=2e-5)
   assert calls == [(fused_transformer.MAX_BATCH, 18, 32)]
 
 

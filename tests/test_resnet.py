@@ -12,7 +12,7 @@ from ejax.model import resnet
 def test_shapes_and_size():
   net = resnet.ResNet18(feature_dim=64)
   img = jax.random.uniform(jax.random.key(0), (2, 84, 84, 3))
-  params = net.init(jax.random.key(1), img)
+  params = jax.jit(net.init)(jax.random.key(1), img)  # (op by op, ResNet-18's init compiled ~100 graphs)
   out = jax.jit(net.apply)(params, img)
   assert out.shape == (2, 64) and np.all(np.isfinite(out))
   n = sum(x.size for x in jax.tree.leaves(params))
@@ -22,9 +22,10 @@ def test_shapes_and_size():
 def test_each_sample_is_encoded_independently_of_the_batch():
   net = resnet.ResNet18(feature_dim=8, stages=((16, 1), (32, 2)))
   img = jax.random.uniform(jax.random.key(0), (4, 32, 32, 3))
-  params = net.init(jax.random.key(1), img)
-  full = net.apply(params, img)
-  np.testing.assert_allclose(net.apply(params, img[1:2]), full[1:2], atol=1e-5)
+  params = jax.jit(net.init)(jax.random.key(1), img)
+  apply = jax.jit(net.apply)
+  full = apply(params, img)
+  np.testing.assert_allclose(apply(params, img[1:2]), full[1:2], atol=1e-5)
 
 
 def test_spatial_softmax_finds_a_bright_spot():
@@ -51,12 +52,13 @@ def test_gemm_convolution_is_xla_convolution_with_the_same_parameters():
   img = jax.random.uniform(jax.random.key(0), (3, 37, 41, 3))
   xla = resnet.ResNet18(feature_dim=8, num_keypoints=4, stages=((8, 1), (16, 2)))
   gemm = resnet.ResNet18(feature_dim=8, num_keypoints=4, stages=((8, 1), (16, 2)), conv_impl="gemm")
-  params = xla.init(jax.random.key(1), img)
-  params_gemm = gemm.init(jax.random.key(1), img)
+  params = jax.jit(xla.init)(jax.random.key(1), img)  # jitted: op by op, each layer's ops compile one by one
+  params_gemm = jax.jit(gemm.init)(jax.random.key(1), img)
   assert jax.tree.structure(params) == jax.tree.structure(params_gemm)
   jax.tree.map(np.testing.assert_array_equal, params, params_gemm)  # the same initialiser at each path
   params = jax.tree.map(lambda p: p + 0.05 * jax.random.normal(jax.random.key(2), p.shape), params)
-  np.testing.assert_allclose(gemm.apply(params, img), xla.apply(params, img), atol=2e-5, rtol=1e-5)
+  np.testing.assert_allclose(jax.jit(gemm.apply)(params, img), jax.jit(xla.apply)(params, img), atol=2e-5,
+                             rtol=1e-5)
   for k, s, p in ((7, 2, 3), (3, 1, 1), (3, 2, 1), (1, 2, 0), (1, 1, 0)):  # every shape ResNet-18 uses
     x = jax.random.normal(jax.random.key(k + s), (2, 11, 10, 5))
     w = jax.random.normal(jax.random.key(7), (k, k, 5, 6))

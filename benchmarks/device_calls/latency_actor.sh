@@ -317,7 +317,7 @@ python benchmarks/train_throughput.py --exp pusht $DATA --set model.dropout_impl
 python benchmarks/train_throughput.py --exp pusht $DATA --set model.dropout_impl=recompute \
   --set model.attention_impl=short --dtypes bfloat16 --calls 30 --out $R/train_throughput_dropout_short.json
 python benchmarks/train_throughput.py --exp pusht $DATA --dtypes bfloat16 --calls 30 \
-  --out $R/train_throughput_defaults.json
+  --out $R/train_throughput_defaults_2.json  # a second baseline, minutes after the first when both parts run
 fi
 if want train_flags; then
 DATA=$PUSHT_LOWDIM_ANY

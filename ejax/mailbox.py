@@ -6,19 +6,30 @@
 Blocking on a GPU call costs more than the call (``benchmarks/RESULTS.md``, "where a blocked call waits"):
 one 0.19 ms GEMM, blocked on, took 0.52-0.65 ms, as long as the whole batch-1 policy call. XLA's PjRt sets a
 buffer's ready future at once only when its event has already completed; a buffer still being written is
-waited on through a pooled stream and a host callback. Here the call writes its chunk and a call counter
-into one output placed in pinned host memory (``memory_kind="pinned_host"``), and the host polls the counter
-in that memory and copies the chunk out: the runtime is never asked whether the call is done.
+waited on through a pooled stream and a host callback. Here the call writes its chunk, a check sum and a
+call counter into one output placed in pinned host memory (``memory_kind="pinned_host"``), and the host polls
+the counter in that memory and copies the chunk out: the runtime is never asked whether the call is done.
+
+The copy into host memory promises no order among its bytes (NCCL's low-latency protocol puts a flag in every
+8-byte word for the same reason), so the counter may land before some of the chunk: what is left of an
+earlier box in that memory. ``read`` takes a chunk only when its copy's check sum (the values' bits weighted
+by position, and the counter) matches the one the call wrote, and copies again until it does: a chunk that
+has not all arrived passes that with odds of about 2**-32 per copy.
 
 The same chunks as ``serve.compile_actor`` from the same key (weights closed over, the key carried as raw
-data, split inside the call). Whether it is faster is a GPU measurement (``latency.py --variants
-actor_mailbox``); off the GPU it is a correct, unremarkable call.
+data, split inside the call). On an H100 (bf16 energy policy, before the check sum) the call took 0.295-0.300
+ms (median of 1,000-2,000 calls, four processes; p99 0.33-0.37) where the blocked actor took 0.41-0.80 ms
+on the same machine (``benchmarks/RESULTS.md``, "The mailbox"; ``latency.py --variants actor_mailbox``).
+The check sum adds ~1 us of host time (2-core EPYC) and one 34-word reduction to the call; with it, the
+GPU figure is still to be measured. Off the GPU it is a correct, unremarkable call.
 """
 
 from __future__ import annotations
 
 import ctypes
 import dataclasses
+import functools
+import math
 import time
 from collections.abc import Callable
 
@@ -29,7 +40,8 @@ import numpy as np
 from ejax import policy as policy_lib
 from ejax import serve
 
-WRAP = 2 ** 24  # the counter rides as a float32 after the chunk: exact below 2**24, then it wraps
+WRAP = 2 ** 24  # the counter, modulo WRAP; a box's last word
+GOLDEN = 0x9E3779B1  # mixes the counter into the check sum (odd: every count gives another sum)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -50,9 +62,28 @@ class MailboxActor:
         self, key=key, count=count, calls=calls)
 
 
+def check_sum(bits_N, count):
+  """(sum_i bits_i * (2 i + 1) + count * GOLDEN) mod 2**32 as uint32, the same on the device (``bits_N`` a
+  jax array) and on the host (numpy, whose uint32 products and sums wrap alike; ~2 us for a chunk)."""
+  if isinstance(bits_N, jax.Array):
+    weights_N = 2 * jnp.arange(bits_N.shape[0], dtype=jnp.uint32) + 1
+    count = jnp.asarray(count).astype(jnp.uint32)
+    return jnp.sum(bits_N * weights_N, dtype=jnp.uint32) + count * jnp.uint32(GOLDEN)
+  total = int(bits_N @ _weights(bits_N.shape[0]))
+  return np.uint32((total + int(count) * GOLDEN) & 0xFFFFFFFF)
+
+
+@functools.lru_cache(maxsize=8)
+def _weights(n: int) -> np.ndarray:
+  return 2 * np.arange(n, dtype=np.uint32) + 1
+
+
 def pack(values, count) -> jax.Array:
-  """One float32 box: ``values`` flattened, then the call's ``count`` (the last value the host polls)."""
-  return jnp.concatenate([values.reshape(-1).astype(jnp.float32), count.astype(jnp.float32)[None]])
+  """One uint32 box of N + 2 words: ``values``' float32 bits flattened, their check sum with ``count``, then
+  ``count`` (the last word, the one the host polls)."""
+  bits_N = jax.lax.bitcast_convert_type(values.reshape(-1).astype(jnp.float32), jnp.uint32)
+  count = count.astype(jnp.uint32)
+  return jnp.concatenate([bits_N, check_sum(bits_N, count)[None], count[None]])
 
 
 def pinned_host(dev) -> jax.sharding.Sharding:
@@ -61,17 +92,26 @@ def pinned_host(dev) -> jax.sharding.Sharding:
 
 
 def read(box: jax.Array, expected: int, chunk_shape: tuple, timeout_s: float) -> np.ndarray:
-  """The chunk in ``box`` once its last value is ``expected``, read from host memory in place."""
+  """The chunk in ``box`` once its last word is ``expected`` and a copy of it matches its check sum, read
+  from host memory in place."""
   if box.sharding.memory_kind != "pinned_host":  # never read a device pointer from the host
     raise RuntimeError(f"the chunk's box landed in {box.sharding.memory_kind!r} memory, not pinned_host")
-  size = int(np.prod(chunk_shape))
-  view = np.ctypeslib.as_array((ctypes.c_float * (size + 1)).from_address(box.unsafe_buffer_pointer()))
+  size = math.prod(chunk_shape)
+  if box.dtype != jnp.uint32 or box.shape != (size + 2,):
+    raise ValueError(f"a box for a {chunk_shape} chunk is uint32[{size + 2}] (mailbox.pack), "
+                     f"not {box.dtype}{list(box.shape)}")
+  view = np.ctypeslib.as_array((ctypes.c_uint32 * (size + 2)).from_address(box.unsafe_buffer_pointer()))
   start = time.perf_counter()
-  while view[size] != expected:
+  while True:
+    if view[size + 1] == expected:
+      copy = view.copy()  # the box's memory goes back with ``box``
+      if copy[size + 1] == expected and copy[size] == check_sum(copy[:size], expected):
+        return copy[:size].view(np.float32).reshape(chunk_shape)
     if time.perf_counter() - start > timeout_s:
+      if view[size + 1] == expected:
+        raise TimeoutError(f"call {expected}'s chunk never matched its check sum in host memory")
       raise TimeoutError(f"call {expected}'s counter never reached its box in host memory "
-                         f"(it reads {view[size]})")
-  return view[:size].copy().reshape(chunk_shape)  # a copy: the box's memory goes back with ``box``
+                         f"(it reads {view[size + 1]})")
 
 
 def compile_actor(pol: policy_lib.Policy, params, key: jax.Array, obs_example,
@@ -91,6 +131,6 @@ def compile_actor(pol: policy_lib.Policy, params, key: jax.Array, obs_example,
   key_data = jax.random.key_data(key)
   chunk_shape = jax.eval_shape(lambda o: call(cast, o, key_data)[0], obs_example).shape
   # compile now, not in the control loop; the warm-up's box says WRAP - 1, a count no early call expects
-  # (a later box may reuse its memory)
+  # (a later box may reuse its memory, and its check sum is for WRAP - 1)
   jax.block_until_ready(fn(obs_example, key_data, jax.device_put(jnp.int32(WRAP - 2), here)))
   return MailboxActor(fn, key_data, jax.device_put(jnp.int32(0), here), 0, tuple(chunk_shape), timeout_s)

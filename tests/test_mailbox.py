@@ -1,5 +1,5 @@
 """ejax.mailbox: the batch-1 actor whose chunk comes back through pinned host memory gives serve's chunks
-from the same key, and refuses a box it cannot read safely."""
+from the same key, and refuses a box it cannot read safely: in device memory, never counted, or torn."""
 
 import jax
 import jax.numpy as jnp
@@ -34,10 +34,33 @@ def test_the_same_chunks_as_the_served_actor_from_the_same_key():
   np.testing.assert_array_equal(np.asarray(boxed.key), np.asarray(jax.random.key_data(served.key)))
 
 
-def test_a_box_in_device_memory_or_a_counter_that_never_comes_is_an_error():
+def test_the_check_sum_by_hand_and_the_box_it_closes():
+  bits = np.array([4_000_000_000, 3_000_000_000, 7], np.uint32)
+  # (4e9 * 1 + 3e9 * 3 + 7 * 5 + (2**24 - 1) * 0x9E3779B1) mod 2**32, worked out by hand
+  assert int(mailbox.check_sum(bits, 2 ** 24 - 1)) == 430229618
+  assert int(mailbox.check_sum(jnp.asarray(bits), jnp.int32(2 ** 24 - 1))) == 430229618  # the device's
+  box = mailbox.pack(jnp.array([[1.5, -2.0]]), jnp.int32(9))
+  assert box.dtype == jnp.uint32 and box.shape == (4,)
+  np.testing.assert_array_equal(np.asarray(box[:2]).view(np.float32), [1.5, -2.0])
+  assert int(box[3]) == 9 and int(box[2]) == int(mailbox.check_sum(np.asarray(box[:2]), 9))
+
+
+def _in_host_memory(box_np):
+  return jax.device_put(jnp.asarray(box_np), mailbox.pinned_host(jax.devices()[0]))
+
+
+def test_a_box_in_device_memory_a_counter_that_never_comes_or_a_torn_chunk_is_an_error():
   with pytest.raises(RuntimeError, match="not pinned_host"):
-    mailbox.read(jnp.zeros(33), 1, (16, 2), timeout_s=0.01)
-  host = jax.sharding.SingleDeviceSharding(jax.devices()[0], memory_kind="pinned_host")
-  stale = jax.device_put(jnp.zeros(33), host)  # its counter reads 0, the call expected is 5
+    mailbox.read(jnp.zeros(34, jnp.uint32), 1, (16, 2), timeout_s=0.01)
+  with pytest.raises(ValueError, match=r"uint32\[34\] \(mailbox.pack\), not float32\[33\]"):
+    mailbox.read(_in_host_memory(np.zeros(33, np.float32)), 1, (16, 2), timeout_s=0.01)
+  stale = _in_host_memory(np.zeros(34, np.uint32))  # its counter reads 0, the call expected is 5
   with pytest.raises(TimeoutError, match="call 5's counter never reached its box"):
     mailbox.read(stale, 5, (16, 2), timeout_s=0.01)
+  whole = np.asarray(mailbox.pack(jnp.arange(32.0), jnp.int32(5)))
+  np.testing.assert_array_equal(mailbox.read(_in_host_memory(whole), 5, (16, 2), 0.01),
+                                np.arange(32.0).reshape(16, 2))
+  torn = whole.copy()
+  torn[7] = np.float32(99.0).view(np.uint32)  # the counter landed, one value is still an earlier box's
+  with pytest.raises(TimeoutError, match="call 5's chunk never matched its check sum"):
+    mailbox.read(_in_host_memory(torn), 5, (16, 2), timeout_s=0.01)

@@ -14,8 +14,10 @@ call's pipelined time (calls dispatched back to back, about the device's time). 
 waited on the three ways (median, p99, mean of ``calls`` after 200 warm-up calls). Last, ``mailbox``: the
 call writes its first 32 values and a counter to pinned host memory (an output in ``memory_kind=
 "pinned_host"``) and the host polls the counter there, reading the values in place; its rows say how far
-the values are from the blocked call's, or why the runtime refused it. JAX and ``ejax.mailbox`` only (no
-MuJoCo), so it runs without the carried wheels.
+the values are from the blocked call's, or why the runtime refused it. The last row, ``read``: the host's
+share of a mailbox call alone, ``ejax.mailbox.read`` of a box already whole in pinned host memory (its
+counter found, the copy checked against its sum). ``--read-only`` times just that (no GPU needed). JAX and
+``ejax.mailbox`` only (no MuJoCo), so it runs without the carried wheels.
 """
 
 from __future__ import annotations
@@ -96,6 +98,18 @@ def mailbox(fn, timeout_s: float = 1.0):
   return call
 
 
+def host_read(calls: int) -> dict:
+  """``ejax.mailbox.read`` of a whole box (a 16 x 2 chunk, counter 5) in pinned host memory, timed alone."""
+  box = jax.device_put(ejax_mailbox.pack(jnp.arange(float(RESULT)), jnp.int32(5)),
+                       ejax_mailbox.pinned_host(jax.devices()[0]))
+  t = timed(lambda b: ejax_mailbox.read(b, 5, (1, RESULT // 2, 2), 1.0), box, lambda r: r, calls)
+  row = {"call": "whole_box", "wait": "read", "calls": calls, "median_ms": float(np.median(t) * 1e3),
+         "p99_ms": float(np.quantile(t, 0.99) * 1e3), "mean_ms": float(t.mean() * 1e3)}
+  print(f"whole_box  read: median {row['median_ms'] * 1e3:.1f} us, p99 {row['p99_ms'] * 1e3:.1f} us",
+        flush=True)
+  return row
+
+
 def timed(fn, x, wait, calls: int, warmup: int = 200) -> np.ndarray:
   for _ in range(warmup):
     wait(fn(x))
@@ -112,11 +126,21 @@ def main(argv=None) -> int:
   p.add_argument("--calls", type=int, default=1000)
   p.add_argument("--gemm", type=int, default=4096)
   p.add_argument("--out", default="benchmarks/results/wait_probe.json")
+  p.add_argument("--read-only", action="store_true", help="time only the host's read of a whole box")
   args = p.parse_args(argv)
+  commit = os.environ.get("EJAX_COMMIT") or subprocess.run(  # a GPU call's tree has no (current) .git
+      ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
+  out = {"rows": [], "device": str(jax.devices()[0].device_kind), "gemm": args.gemm, "commit": commit,
+         "jax": jax.__version__, "command": "python benchmarks/wait_probe.py " + " ".join(sys.argv[1:])}
+  pathlib.Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+  if args.read_only:
+    out["rows"].append(host_read(args.calls))
+    pathlib.Path(args.out).write_text(json.dumps(out, indent=2))
+    return 0
   a = jax.random.normal(jax.random.key(0), (args.gemm, args.gemm), jnp.bfloat16)
   calls = {"floor": (jax.jit(lambda z: z * 2.0), jnp.ones((1, 2, 20))),
            "one_kernel": (jax.jit(lambda z: z @ z), a)}
-  rows = []
+  rows = out["rows"]
   for round_ in (1, 2):  # each set twice, alternating, against drift
     for name, (fn, x) in calls.items():
       device_s = pipelined(fn, x, args.calls)
@@ -130,11 +154,6 @@ def main(argv=None) -> int:
         r = rows[-1]
         print(f"{name:10s} {wait:5s} round {round_}: median {r['median_ms']:.3f} ms, "
               f"p99 {r['p99_ms']:.3f} ms", flush=True)
-  commit = os.environ.get("EJAX_COMMIT") or subprocess.run(  # a GPU call's tree has no (current) .git
-      ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
-  out = {"rows": rows, "device": str(jax.devices()[0].device_kind), "gemm": args.gemm, "commit": commit,
-         "jax": jax.__version__, "command": "python benchmarks/wait_probe.py " + " ".join(sys.argv[1:])}
-  pathlib.Path(args.out).parent.mkdir(parents=True, exist_ok=True)
   pathlib.Path(args.out).write_text(json.dumps(out, indent=2))  # written before the mailbox is tried
   for name, (fn, x) in calls.items():
     row = {"call": name, "wait": "mailbox", "calls": args.calls}
@@ -153,6 +172,8 @@ def main(argv=None) -> int:
       print(f"{name:10s} mailbox: {row['error']}", flush=True)
     rows.append(row)
     pathlib.Path(args.out).write_text(json.dumps(out, indent=2))
+  rows.append(host_read(args.calls))
+  pathlib.Path(args.out).write_text(json.dumps(out, indent=2))
   return 0
 
 

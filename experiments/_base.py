@@ -40,7 +40,8 @@ def base_config() -> ml_collections.ConfigDict:
   cfg.model.attention = "causal"      # full | causal | prefix | dpt (ejax/model/transformer.py)
   cfg.model.attention_impl = "flax"   # flax | xla | cudnn | pallas | reduce | short: how it is computed (same
   #   parameters; reduce: flax's attention with its einsums as broadcast sums, 14% slower to train;
-  #   short: one Pallas kernel per (sequence, head) forward and backward, flax's dropout; not yet timed)
+  #   short: one Pallas kernel per (sequence, head) forward and backward, flax's dropout; +7% to train on
+  #   an H100, the same score, longer compiles: a GPU option)
   #   (pallas: the stack and the energy head as Pallas kernels, for batch-1 latency)
   cfg.model.encoder_hidden = ()
   cfg.model.head = "energy"           # energy | mse | diffusion

@@ -7,7 +7,8 @@ masks, (18432, 256) each, in one fusion (0.29 ms a step) after their random bits
 "Short attention on the GPU"). Here the forward and the backward each draw the mask from the key where they
 apply it, so nothing but the key is kept between them and each draw can fuse into the kernel that uses it.
 The backward's key passes an optimisation barrier, so XLA does not merge the two draws back into one kept
-mask.
+mask. Measured on an H100 it saves ~1% (95.1 against 93.9 steps/s): drawing the bits twice costs about
+what keeping the mask did (RESULTS.md, "The mailbox").
 
 The same function as flax's, mask included: the same key (``make_rng("dropout")`` at the same module path:
 this class is named ``Dropout`` too, so auto-naming gives it flax's ``Dropout_0``, ``Dropout_1``...), the

@@ -22,11 +22,13 @@ meant for short sequences, 18 tokens here, where the einsums become batched GEMM
 transposes around them; measured on an H100 XLA made the sums Triton softmax fusions and the train step ran
 14% slower than flax's, so it stays an option: benchmarks/RESULTS.md), ``short`` (``short_attention``: one
 Pallas kernel per (sequence, head) forward and one backward, the scores kept in registers, flax's dropout
-mask drawn the same way; for training on short sequences), or ``pallas``: not just the attention
-but the whole stack as Pallas kernels, four launches per block (``fused_transformer``; for batch-1 latency;
-batches above its ``MAX_BATCH`` take flax's path; ``PolicyNet`` runs its energy head as ``fused_head``'s
-kernels too). Training with attention dropout takes flax's path under the others (``reduce``'s is flax's,
-its einsums aside): ``jax.nn.dot_product_attention`` and the fused stack have no dropout.
+mask drawn the same way; for training on short sequences on a GPU: 100.7 against flax's 93.9 steps/s on an
+H100, the same score in a full run, but longer compiles; the CPU runs it in Pallas's interpreter), or
+``pallas``: not just the attention but the whole stack as Pallas kernels, four launches per block
+(``fused_transformer``; for batch-1 latency; batches above its ``MAX_BATCH`` take flax's path;
+``PolicyNet`` runs its energy head as ``fused_head``'s kernels too). Training with attention dropout takes
+flax's path under the others (``reduce``'s is flax's, its einsums aside): ``jax.nn.dot_product_attention`` and
+the fused stack have no dropout.
 ``attention_dropout`` sets the rate on the attention weights apart from the residual stream's (None: the one
 ``dropout``, as DP-T); at 0, training with ``xla`` or ``cudnn`` runs ``jax.nn.dot_product_attention`` (on a
 GPU, cuDNN's fused forward and backward kernels) while the residual dropout stays.

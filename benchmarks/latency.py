@@ -138,7 +138,7 @@ def measure(cfg, calls: int, variants=("jit",), profile_dir: pathlib.Path | None
                  "params": policy_net.count_params(params),
                  **_stats(times, warmup_s), **wait_info, "pipelined_ms": pipelined_ms,
                  "chunk": [cfg.data.horizon, action_dim],
-                 "executable_actions": cfg.data.n_action_steps, **impl_info})
+                 "executable_actions": cfg.data.n_action_steps, **impl_info, **getattr(fn, "info", dict)()})
   return rows
 
 
@@ -185,6 +185,8 @@ def _call(variant: str, cfg, pol, params, net_obs, env_obs, calls: int):
     def act(o):
       chunk, boxed["actor"] = boxed["actor"].act(o)
       return chunk
+
+    act.info = lambda: {"torn_copies": boxed["actor"].torn}  # copies the check sum refused, all calls
 
     return (act, [(env_obs,)] * calls, lambda: boxed["actor"].fn.lower(
         env_obs, boxed["actor"].key, boxed["actor"].count).compile().as_text())
@@ -247,7 +249,8 @@ def main(argv=None) -> int:
           print(f"{head:9s} {r['sampler']:9s} {dtype:9s} {r['variant']:10s} {r['attention_impl']:5s} "
                 f"{r['params'] / 1e6:6.2f} M "
                 f"params: median {r['median_ms']:.3f} ms, p99 {r['p99_ms']:.3f} ms, "
-                f"pipelined {r['pipelined_ms']:.3f} ms", flush=True)
+                f"pipelined {r['pipelined_ms']:.3f} ms"
+                + (f", {r['torn_copies']} torn copies refused" if "torn_copies" in r else ""), flush=True)
   report.write_benchmark(args.out, rows, "benchmarks/latency.py", sys.argv[1:], commit=started, batch=1)
   return 0
 

@@ -53,13 +53,14 @@ class MailboxActor:
   calls: int                # the same on the host: the counter the next box must carry, minus one
   chunk_shape: tuple
   timeout_s: float = 1.0
+  torn: int = 0             # copies the check sum has refused so far (the counter came before the chunk)
 
   def act(self, obs_hist_BxTxO) -> tuple[np.ndarray, "MailboxActor"]:
     """(B, To, O) env units -> ((B, H, A) numpy chunk in env units, the actor with the next key)."""
     box, key, count = self.fn(obs_hist_BxTxO, self.key, self.count)
     calls = (self.calls + 1) % WRAP
-    return read(box, calls, self.chunk_shape, self.timeout_s), dataclasses.replace(
-        self, key=key, count=count, calls=calls)
+    chunk, torn = read_counted(box, calls, self.chunk_shape, self.timeout_s)
+    return chunk, dataclasses.replace(self, key=key, count=count, calls=calls, torn=self.torn + torn)
 
 
 def check_sum(bits_N, count):
@@ -94,6 +95,12 @@ def pinned_host(dev) -> jax.sharding.Sharding:
 def read(box: jax.Array, expected: int, chunk_shape: tuple, timeout_s: float) -> np.ndarray:
   """The chunk in ``box`` once its last word is ``expected`` and a copy of it matches its check sum, read
   from host memory in place."""
+  return read_counted(box, expected, chunk_shape, timeout_s)[0]
+
+
+def read_counted(box: jax.Array, expected: int, chunk_shape: tuple,
+                 timeout_s: float) -> tuple[np.ndarray, int]:
+  """``read``, and how many copies carried the counter but failed the check sum before one passed."""
   if box.sharding.memory_kind != "pinned_host":  # never read a device pointer from the host
     raise RuntimeError(f"the chunk's box landed in {box.sharding.memory_kind!r} memory, not pinned_host")
   size = math.prod(chunk_shape)
@@ -101,12 +108,13 @@ def read(box: jax.Array, expected: int, chunk_shape: tuple, timeout_s: float) ->
     raise ValueError(f"a box for a {chunk_shape} chunk is uint32[{size + 2}] (mailbox.pack), "
                      f"not {box.dtype}{list(box.shape)}")
   view = np.ctypeslib.as_array((ctypes.c_uint32 * (size + 2)).from_address(box.unsafe_buffer_pointer()))
-  start = time.perf_counter()
+  start, torn = time.perf_counter(), 0
   while True:
     if view[size + 1] == expected:
       copy = view.copy()  # the box's memory goes back with ``box``
       if copy[size + 1] == expected and copy[size] == check_sum(copy[:size], expected):
-        return copy[:size].view(np.float32).reshape(chunk_shape)
+        return copy[:size].view(np.float32).reshape(chunk_shape), torn
+      torn += 1
     if time.perf_counter() - start > timeout_s:
       if view[size + 1] == expected:
         raise TimeoutError(f"call {expected}'s chunk never matched its check sum in host memory")

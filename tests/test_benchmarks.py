@@ -80,6 +80,8 @@ def test_latency_actor_variants(tmp_path):
   assert all(r["profile"] is None for r in rows)
   assert all(r["compute_dtype"] == "bfloat16" and r["median_ms"] > 0 for r in rows)
   assert all(r["attention_impl"] == "flax" for r in rows)
+  assert rows[3]["torn_copies"] == 0 and all("torn_copies" not in r for r in rows[:3] + rows[4:])  # CPU:
+  # the "pinned host" box is written before the call returns
 
 
 def test_latency_profile_names_the_model_scopes(tmp_path):

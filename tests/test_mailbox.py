@@ -1,6 +1,10 @@
 """ejax.mailbox: the batch-1 actor whose chunk comes back through pinned host memory gives serve's chunks
 from the same key, and refuses a box it cannot read safely: in device memory, never counted, or torn."""
 
+import ctypes
+import threading
+import time
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -29,7 +33,7 @@ def test_the_same_chunks_as_the_served_actor_from_the_same_key():
     (got, boxed), (want, served) = boxed.act(obs), served.act(obs)
     assert isinstance(got, np.ndarray) and got.shape == (1, pol.horizon, 2)
     np.testing.assert_allclose(got, np.asarray(want), rtol=1e-6, atol=1e-3)  # px
-    assert boxed.calls == call and int(boxed.count) == call
+    assert boxed.calls == call and int(boxed.count) == call and boxed.torn == 0
   assert not np.allclose(got, boxed.act(obs)[0])  # the key moves on: a new draw each call
   np.testing.assert_array_equal(np.asarray(boxed.key), np.asarray(jax.random.key_data(served.key)))
 
@@ -64,3 +68,22 @@ def test_a_box_in_device_memory_a_counter_that_never_comes_or_a_torn_chunk_is_an
   torn[7] = np.float32(99.0).view(np.uint32)  # the counter landed, one value is still an earlier box's
   with pytest.raises(TimeoutError, match="call 5's chunk never matched its check sum"):
     mailbox.read(_in_host_memory(torn), 5, (16, 2), timeout_s=0.01)
+
+
+def test_a_torn_copy_is_read_again_until_the_rest_of_the_chunk_lands():
+  whole = np.asarray(mailbox.pack(jnp.arange(32.0), jnp.int32(5)))
+  torn = whole.copy()
+  torn[7] = np.float32(99.0).view(np.uint32)  # an earlier box's value, the counter already there
+  box = _in_host_memory(torn)
+  word = ctypes.c_uint32.from_address(box.unsafe_buffer_pointer() + 7 * 4)
+
+  def land():  # the rest of the copy arrives 20 ms later
+    time.sleep(0.02)
+    word.value = int(whole[7])
+
+  writer = threading.Thread(target=land)
+  writer.start()
+  chunk, refused = mailbox.read_counted(box, 5, (16, 2), timeout_s=2.0)
+  writer.join()
+  np.testing.assert_array_equal(chunk, np.arange(32.0).reshape(16, 2))  # never the torn value
+  assert refused > 0

@@ -20,8 +20,9 @@ The same chunks as ``serve.compile_actor`` from the same key (weights closed ove
 data, split inside the call). On an H100 (bf16 energy policy, before the check sum) the call took 0.295-0.300
 ms (median of 1,000-2,000 calls, four processes; p99 0.33-0.37) where the blocked actor took 0.41-0.80 ms
 on the same machine (``benchmarks/RESULTS.md``, "The mailbox"; ``latency.py --variants actor_mailbox``).
-The check sum adds ~1 us of host time (2-core EPYC) and one 34-word reduction to the call; with it, the
-GPU figure is still to be measured. Off the GPU it is a correct, unremarkable call.
+The check sum adds ~1 us of host time (2-core EPYC) and one 34-word reduction to the call; with it, one
+H200 process took 0.399 ms where the unchecked box took 0.334 (``MailboxActor.torn`` counts the copies
+it refused, to tell a costly sum from an early read). Off the GPU it is a correct, unremarkable call.
 """
 
 from __future__ import annotations

@@ -88,13 +88,16 @@ def mailbox(fn, timeout_s: float = 1.0):
 
   here = jax.sharding.SingleDeviceSharding(dev)
   jitted = jax.jit(boxed, out_shardings=(ejax_mailbox.pinned_host(dev), here))
-  state = {"count": jax.device_put(jnp.int32(0), dev), "n": 0}
+  state = {"count": jax.device_put(jnp.int32(0), dev), "n": 0, "torn": 0}
 
   def call(x):
     out, state["count"] = jitted(x, state["count"])
     state["n"] += 1
-    return ejax_mailbox.read(out, state["n"], (RESULT,), timeout_s)
+    values, torn = ejax_mailbox.read_counted(out, state["n"], (RESULT,), timeout_s)
+    state["torn"] += torn
+    return values
 
+  call.torn = lambda: state["torn"]  # copies the check sum refused so far
   return call
 
 
@@ -164,9 +167,10 @@ def main(argv=None) -> int:
       row["max_abs_vs_blocked"] = float(np.abs(got - want).max())
       t = timed(call, x, lambda r: r, args.calls)
       row.update(median_ms=float(np.median(t) * 1e3), p99_ms=float(np.quantile(t, 0.99) * 1e3),
-                 mean_ms=float(t.mean() * 1e3))
+                 mean_ms=float(t.mean() * 1e3), torn_copies=call.torn())
       print(f"{name:10s} mailbox: median {row['median_ms']:.3f} ms, p99 {row['p99_ms']:.3f} ms, "
-            f"max |values - blocked| {row['max_abs_vs_blocked']:.2g}", flush=True)
+            f"max |values - blocked| {row['max_abs_vs_blocked']:.2g}, "
+            f"{row['torn_copies']} torn copies refused", flush=True)
     except Exception as e:  # noqa: BLE001  (a runtime that refuses the mailbox is a result too)
       row["error"] = repr(e)[:500]
       print(f"{name:10s} mailbox: {row['error']}", flush=True)

@@ -542,7 +542,8 @@ def test_wait_probe_times_both_waits(tmp_path):
   # the mailbox rows: the host read the call's values where the call wrote them; then the read alone
   assert [(r["call"], r["wait"]) for r in rec["rows"][12:]] == [
       ("floor", "mailbox"), ("one_kernel", "mailbox"), ("whole_box", "read")]
-  assert all("error" not in r and r["max_abs_vs_blocked"] < 1e-2 for r in rec["rows"][12:14])
+  assert all("error" not in r and r["max_abs_vs_blocked"] < 1e-2 and r["torn_copies"] == 0  # CPU: whole
+             for r in rec["rows"][12:14])
   assert script("wait_probe").main(["--read-only", "--calls", "3", "--out", str(out)]) == 0
   assert [(r["call"], r["wait"]) for r in json.loads(out.read_text())["rows"]] == [("whole_box", "read")]
   # the calibrated wait spins the call's pipelined time before it blocks: it cannot return sooner
